@@ -1,0 +1,129 @@
+"""Tasks: what a scenario's observation means, and its reward.
+
+A task is pure: it never touches MuJoCo or a device. The env asks it for the reward of a step; the SAC agent asks the
+same functions again when it relabels a transition with a hindsight target, so both always agree.
+
+Rewards follow the paper (Wannawas et al., "Neuromuscular RL to actuate human limbs through FES") read as a
+penalty, ``r = -|err| / error_scale - cost(a)``. The paper writes ``sqrt(err^2) - cost``; its intent is a penalty.
+``error_scale`` (deg or RPM) is ours: it makes one ``error_scale`` of tracking error cost as much as full stimulation
+on every channel, and keeps rewards of order 1-10 so that critics need no reward normalisation.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+StimulationCost = Literal["square", "mean"]
+
+
+@dataclass(frozen=True)
+class TaskSpec:
+    """Layout and scales of one scenario's observation ``[measured..., target]``, all float32, physical units.
+
+    Attributes:
+        name: scenario name (``vertical``, ``horizontal``, ``cycling``).
+        obs_names: one name per observation entry, units in the name.
+        obs_low: lower end of each entry's physical range, used for the observation space and normalisation.
+        obs_high: upper end of each entry's physical range.
+        tracked_index: index of the measured entry that the target refers to (angle for the arm, cadence for cycling).
+        target_index: index of the target entry.
+        periodic_indices: entries that are angles in deg wrapping at 360 (the crank angle); learners should encode
+            them as (sin, cos).
+        error_scale: tracking error (in the tracked entry's unit) that costs 1 reward unit.
+        stimulation_cost: ``square`` (vertical arm: ``a^2``, one channel) or ``mean`` (``mean(a)`` over channels).
+        unit: unit of the tracked quantity, for tables (``deg`` or ``RPM``).
+    """
+
+    name: str
+    obs_names: tuple[str, ...]
+    obs_low: tuple[float, ...]
+    obs_high: tuple[float, ...]
+    tracked_index: int
+    target_index: int
+    periodic_indices: tuple[int, ...]
+    error_scale: float
+    stimulation_cost: StimulationCost
+    unit: str
+
+    def __post_init__(self) -> None:
+        n = len(self.obs_names)
+        if len(self.obs_low) != n or len(self.obs_high) != n:
+            raise ValueError(f"obs_low/obs_high need {n} entries, got {len(self.obs_low)}/{len(self.obs_high)}")
+        if self.error_scale <= 0:
+            raise ValueError(f"error_scale must be > 0, got {self.error_scale}")
+        if self.stimulation_cost not in ("square", "mean"):
+            raise ValueError(f"stimulation_cost must be 'square' or 'mean', got {self.stimulation_cost!r}")
+
+
+def reward_terms(
+    tracked: np.ndarray | float,
+    target: np.ndarray | float,
+    stimulation: np.ndarray,
+    spec: TaskSpec,
+) -> dict[str, np.ndarray]:
+    """Reward of a step, term by term; broadcasts over leading batch dimensions.
+
+    Args:
+        tracked: measured value of the tracked quantity (deg or RPM), shape ``(...)``.
+        target: its target, same unit and shape.
+        stimulation: applied normalised intensity per channel in [0, 1], shape ``(..., channels)``.
+        spec: the task.
+
+    Returns:
+        ``{"tracking": -|err|/error_scale, "stimulation": -cost, "total": sum}``, each of shape ``(...)``.
+    """
+    error = np.abs(np.asarray(tracked, dtype=np.float64) - np.asarray(target, dtype=np.float64))
+    stim = np.asarray(stimulation, dtype=np.float64)
+    cost = np.mean(stim**2, axis=-1) if spec.stimulation_cost == "square" else np.mean(stim, axis=-1)
+    tracking = -error / spec.error_scale
+    return {"tracking": tracking, "stimulation": -cost, "total": tracking - cost}
+
+
+ARM_ANGLE_RANGE_DEG = (0.0, 130.0)
+"""Elbow flexion range of ``myoelbow_1dof6muscles`` (joint ``r_elbow_flex``: 0 to 2.26893 rad)."""
+
+ARM_VELOCITY_RANGE_DEG_S = (-600.0, 600.0)
+"""Normalisation range for elbow velocity; FES-driven elbows stay well inside it."""
+
+CADENCE_RANGE_RPM = (-20.0, 100.0)
+"""Normalisation range for cadence; FES cycling runs at about 30-60 RPM (de Sousa et al. 2016)."""
+
+
+def arm_task(name: str, error_scale_deg: float = 2.0) -> TaskSpec:
+    """Arm task: ``[elbow_angle_deg, elbow_velocity_deg_s, target_angle_deg]``.
+
+    The vertical arm pays ``a^2`` for stimulation (one channel), the horizontal arm ``mean(a)`` (two channels), as
+    in the paper.
+    """
+    cost: StimulationCost = "square" if name == "vertical" else "mean"
+    return TaskSpec(
+        name=name,
+        obs_names=("elbow_angle_deg", "elbow_velocity_deg_s", "target_angle_deg"),
+        obs_low=(ARM_ANGLE_RANGE_DEG[0], ARM_VELOCITY_RANGE_DEG_S[0], ARM_ANGLE_RANGE_DEG[0]),
+        obs_high=(ARM_ANGLE_RANGE_DEG[1], ARM_VELOCITY_RANGE_DEG_S[1], ARM_ANGLE_RANGE_DEG[1]),
+        tracked_index=0,
+        target_index=2,
+        periodic_indices=(),
+        error_scale=error_scale_deg,
+        stimulation_cost=cost,
+        unit="deg",
+    )
+
+
+def cycling_task(error_scale_rpm: float = 2.0) -> TaskSpec:
+    """Cycling task: ``[crank_angle_deg, cadence_rpm, target_cadence_rpm]``, crank angle in [0, 360)."""
+    return TaskSpec(
+        name="cycling",
+        obs_names=("crank_angle_deg", "cadence_rpm", "target_cadence_rpm"),
+        obs_low=(0.0, CADENCE_RANGE_RPM[0], CADENCE_RANGE_RPM[0]),
+        obs_high=(360.0, CADENCE_RANGE_RPM[1], CADENCE_RANGE_RPM[1]),
+        tracked_index=1,
+        target_index=2,
+        periodic_indices=(0,),
+        error_scale=error_scale_rpm,
+        stimulation_cost="mean",
+        unit="RPM",
+    )
