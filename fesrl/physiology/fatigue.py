@@ -22,8 +22,8 @@ class FatigueModel(Protocol):
     def fitness(self) -> np.ndarray:
         """Fitness per muscle in [0, 1], shape ``(muscles,)``."""
 
-    def reset(self) -> None:
-        """Back to rested muscles (fitness 1)."""
+    def reset(self, fitness: np.ndarray | None = None) -> None:
+        """Back to rested muscles (fitness 1), or to the given per-muscle ``fitness`` in [0, 1]."""
 
     def step(self, activation: np.ndarray, dt_s: float) -> np.ndarray:
         """Advance by ``dt_s`` s at constant ``activation`` (shape ``(muscles,)``); returns the new fitness."""
@@ -76,8 +76,8 @@ class RienerFatigue:
     def fitness(self) -> np.ndarray:
         return self._fitness.copy()
 
-    def reset(self) -> None:
-        self._fitness[:] = 1.0
+    def reset(self, fitness: np.ndarray | None = None) -> None:
+        self._fitness[:] = 1.0 if fitness is None else np.clip(fitness, 0.0, 1.0)
 
     def step(self, activation: np.ndarray, dt_s: float) -> np.ndarray:
         self._fitness = np.clip(riener_step(self._fitness, activation, dt_s, self.params), 0.0, 1.0)
@@ -175,10 +175,11 @@ class ThreeCompartmentFatigue:
     def fitness(self) -> np.ndarray:
         return 1.0 - self.fatigued
 
-    def reset(self) -> None:
+    def reset(self, fitness: np.ndarray | None = None) -> None:
+        """Rested (``MR = 1``), or a partly fatigued pool at rest: ``MF = 1 - fitness``, ``MR = fitness``."""
         self.active[:] = 0.0
-        self.resting[:] = 1.0
-        self.fatigued[:] = 0.0
+        self.fatigued[:] = 0.0 if fitness is None else 1.0 - np.clip(fitness, 0.0, 1.0)
+        self.resting[:] = 1.0 - self.fatigued
 
     def step(self, activation: np.ndarray, dt_s: float) -> np.ndarray:
         target_load = np.clip(np.asarray(activation, dtype=np.float64), 0.0, 1.0)
@@ -204,7 +205,7 @@ class NoFatigue:
     def fitness(self) -> np.ndarray:
         return self._fitness.copy()
 
-    def reset(self) -> None:
+    def reset(self, fitness: np.ndarray | None = None) -> None:
         return None
 
     def step(self, activation: np.ndarray, dt_s: float) -> np.ndarray:

@@ -1,0 +1,161 @@
+"""The gymnasium environment joining one plant and one task: the interface every controller drives.
+
+Each step: the requested stimulation passes the safety gate (``fesrl.stim.limits``), the plant holds it for one
+control period, and the task turns the measurement into the observation ``[measured..., target]`` (float32,
+physical units) and the reward. The reward of a step compares the measurement *after* the step with the target at
+that same time (both in the returned observation), so a hindsight copy with ``target := measured`` has zero error.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from fesrl.envs.tasks import TaskSpec, reward_terms
+from fesrl.envs.trajectories import (
+    RandomTrajectoryConfig,
+    TrajectoryError,
+    duration_s,
+    random_trajectory,
+    target_at,
+    test_trajectory,
+    validate_trajectory,
+)
+from fesrl.plants.base import Measurement, Plant
+from fesrl.stim.limits import SafetyGate, StimulationLimits
+
+TIME_EPSILON_S = 1e-9
+
+
+class FesEnv(gym.Env):
+    """FES tracking task on a plant.
+
+    Args:
+        plant: the simulated (or real) limb.
+        task: observation layout and reward.
+        training_targets: random training trajectories.
+        control_period_s: time between actions in s (``env.unwrapped.dt``).
+        episode_s: length of a random training episode in s (the paper's 90 s).
+        limits: the safety gate's limits.
+        observation_bounds: ``(low, high)`` of the observation space (wider than the normalisation ranges).
+    """
+
+    metadata: dict[str, Any] = {"render_modes": []}
+
+    def __init__(
+        self,
+        plant: Plant,
+        task: TaskSpec,
+        training_targets: RandomTrajectoryConfig,
+        control_period_s: float,
+        episode_s: float = 90.0,
+        limits: StimulationLimits | None = None,
+        observation_bounds: tuple[tuple[float, ...], tuple[float, ...]] | None = None,
+    ) -> None:
+        if not control_period_s > 0:
+            raise ValueError(f"control_period_s must be > 0, got {control_period_s}")
+        if not episode_s >= control_period_s:
+            raise ValueError(f"episode_s must be >= control_period_s ({control_period_s}), got {episode_s}")
+        self.plant = plant
+        self.task = task
+        self.scenario = task.name
+        self.training_targets = training_targets
+        self.dt = float(control_period_s)
+        self.episode_s = float(episode_s)
+        self.channel_names = tuple(plant.channel_names)
+        self.muscle_names = tuple(plant.muscle_names)
+        self.gate = SafetyGate(len(self.channel_names), limits)
+        n_ch = len(self.channel_names)
+        self.action_space = gym.spaces.Box(0.0, 1.0, shape=(n_ch,), dtype=np.float32)
+        low, high = observation_bounds or (task.obs_low, task.obs_high)
+        self._obs_low = np.asarray(low, dtype=np.float32)
+        self._obs_high = np.asarray(high, dtype=np.float32)
+        self.observation_space = gym.spaces.Box(self._obs_low, self._obs_high, dtype=np.float32)
+        self.trajectory = np.array([[0.0, 0.0], [self.episode_s, 0.0]])
+        self.trajectory_name = "random"
+        self.time_s = 0.0
+        self._steps_left = 0
+
+    # --- gymnasium API --------------------------------------------------------------------------------------
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Start an episode.
+
+        ``options["trajectory"]`` selects a test trajectory by name (rested muscles, default initial state) or
+        takes a user's ``(N, 2)`` array of ``(time_s, target)`` points; without it a random training trajectory
+        of ``episode_s`` s from a random initial state.
+        """
+        super().reset(seed=seed)
+        choice = (options or {}).get("trajectory")
+        randomize = choice is None
+        if choice is None:
+            self.trajectory, self.trajectory_name = (
+                random_trajectory(self.np_random, self.training_targets, self.episode_s),
+                "random",
+            )
+        elif isinstance(choice, str):
+            self.trajectory, self.trajectory_name = test_trajectory(self.scenario, choice), choice
+        else:
+            low, high = self.task.obs_low[self.task.target_index], self.task.obs_high[self.task.target_index]
+            self.trajectory, self.trajectory_name = validate_trajectory(choice, low, high), "custom"
+        if duration_s(self.trajectory) < self.dt:
+            raise TrajectoryError(f"trajectory lasts {duration_s(self.trajectory)} s, less than one step ({self.dt})")
+        self._steps_left = round(duration_s(self.trajectory) / self.dt)
+        self.gate.reset()
+        self.time_s = 0.0
+        measurement = self.plant.reset(self.np_random, randomize=randomize, target=self._target(0.0))
+        zero = np.zeros(len(self.channel_names))
+        return self._observation(measurement), self._info(measurement, zero, zero, None)
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        applied = self.gate.apply(action, self.dt)
+        measurement = self.plant.apply(applied, self.dt)
+        self.time_s += self.dt
+        self._steps_left -= 1
+        obs = self._observation(measurement)
+        terms = reward_terms(
+            measurement.values[self.task.tracked_index], obs[self.task.target_index], applied, self.task
+        )
+        truncated = self._steps_left <= 0
+        info = self._info(measurement, action, applied, terms)
+        return obs, float(terms["total"]), False, truncated, info
+
+    def close(self) -> None:
+        self.gate.reset()
+        self.plant.close()
+
+    # --- helpers --------------------------------------------------------------------------------------------
+    def _target(self, time_s: float) -> float:
+        return float(target_at(self.trajectory, time_s))
+
+    def _observation(self, measurement: Measurement) -> np.ndarray:
+        obs = np.empty(len(self._obs_low), dtype=np.float32)
+        obs[: len(measurement.values)] = measurement.values
+        obs[self.task.target_index] = self._target(self.time_s)
+        return np.clip(obs, self._obs_low, self._obs_high)
+
+    def _info(
+        self,
+        measurement: Measurement,
+        requested: object,
+        applied: np.ndarray,
+        terms: dict[str, np.ndarray] | None,
+    ) -> dict[str, Any]:
+        try:
+            requested_array = np.asarray(requested, dtype=np.float64).reshape(-1)
+        except (TypeError, ValueError):
+            requested_array = np.full(len(self.channel_names), np.nan)
+        return {
+            "time_s": self.time_s,
+            "target": self._target(self.time_s),
+            "measured": measurement.values,
+            "stimulation_requested": requested_array,
+            "stimulation_applied": applied,
+            "activation": measurement.activation,
+            "fitness": measurement.fitness,
+            "muscle_force_n": measurement.muscle_force_n,
+            "reward_terms": {k: float(v) for k, v in terms.items() if k != "total"} if terms else {},
+        }

@@ -1,0 +1,53 @@
+"""The Plant protocol: whatever the stimulation acts on, a simulated limb or a person through a stimulator."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """What a plant reports after a control period.
+
+    Attributes:
+        time_s: plant time at the measurement, in s since reset.
+        values: measured quantities in physical units, in the order of ``Plant.measurement_names``
+            (arm: elbow angle in deg, velocity in deg/s; cycling: crank angle in deg, cadence in RPM).
+        activation: per-muscle activation in [0, 1] (fraction of the muscle's maximal isometric force being
+            driven, before fatigue), shape ``(muscles,)``; NaN where unknown (hardware).
+        fitness: per-muscle fitness in [0, 1] (fraction of active force still available); NaN where unknown.
+        muscle_force_n: per-muscle tension in N (active + passive), NaN where unknown.
+    """
+
+    time_s: float
+    values: np.ndarray
+    activation: np.ndarray
+    fitness: np.ndarray
+    muscle_force_n: np.ndarray
+
+
+class Plant(Protocol):
+    """A limb driven by stimulation, advanced one control period at a time."""
+
+    channel_names: tuple[str, ...]
+    """Stimulation channels, in the order of the stimulation vector."""
+    muscle_names: tuple[str, ...]
+    """Muscles reported in ``Measurement`` arrays."""
+    measurement_names: tuple[str, ...]
+    """Names (with units) of ``Measurement.values``."""
+
+    def reset(self, rng: np.random.Generator, randomize: bool, target: float | None = None) -> Measurement:
+        """Start again: a random initial state drawn from ``rng`` if ``randomize``, else the rested default state.
+
+        ``target`` is the trajectory's first target; a plant may start a test there (the crank at the first
+        cadence, as if a motor had brought it up to speed).
+        """
+
+    def apply(self, stimulation: np.ndarray, dt_s: float) -> Measurement:
+        """Hold ``stimulation`` (normalised, already through the safety gate) for ``dt_s`` s and measure."""
+
+    def close(self) -> None:
+        """Release resources (and, on hardware, stop the stimulator)."""

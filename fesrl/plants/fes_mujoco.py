@@ -1,0 +1,151 @@
+"""A MuJoCo musculoskeletal model driven through FES physiology: the simulated plants' shared engine.
+
+Per control period: the gated intensity of each channel goes through its recruitment curve to the activation
+target of the muscles that channel reaches; activation follows first-order dynamics (solved exactly); fatigue
+advances at the period's mean activation; MuJoCo gets ``ctrl = recruitable_fraction * fitness * mean activation``
+(see ``fesrl.plants.mujoco_muscles``: this scales active force only) and steps ``n`` physics steps in one call.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+from fesrl.physiology.activation import ACTIVATION_TIME_CONSTANT_S, mean_activation, step_activation
+from fesrl.physiology.fatigue import FatigueModel, RienerParams, ThreeCompartmentParams, make_fatigue
+from fesrl.physiology.recruitment import Recruitment, recruit
+from fesrl.plants.base import Measurement
+from fesrl.plants.mujoco_muscles import actuator_ids
+
+
+@dataclass(frozen=True)
+class PhysiologyConfig:
+    """Physiology settings of a simulated plant (keyword arguments of ``gymnasium.make``).
+
+    Attributes:
+        fatigue: ``"riener"`` (default), ``"3cc"`` or ``None`` (no fatigue).
+        activation_time_constant_s: ``T_a`` of the activation dynamics in s (cocofest's 0.26 s).
+        riener: Riener model parameters.
+        three_compartment: 3CC-r parameters, one set for all muscles or one per muscle.
+        recruitment: recruitment curve per channel (one for all, or a tuple with one per channel).
+        recruitable_fraction: fraction of each stimulated muscle's maximal force that full recruitment reaches
+            (one value for all, or one per muscle of ``stimulated_muscles``).
+        random_initial_fitness: lowest fitness drawn for a randomised initial state (1 = always rested).
+    """
+
+    fatigue: str | None = "riener"
+    activation_time_constant_s: float = ACTIVATION_TIME_CONSTANT_S
+    riener: RienerParams = field(default_factory=RienerParams)
+    three_compartment: ThreeCompartmentParams | tuple[ThreeCompartmentParams, ...] | None = None
+    recruitment: Recruitment | tuple[Recruitment, ...] = field(default_factory=Recruitment)
+    recruitable_fraction: float | tuple[float, ...] = 1.0
+    random_initial_fitness: float = 0.6
+
+    def __post_init__(self) -> None:
+        if self.activation_time_constant_s <= 0:
+            raise ValueError(f"activation_time_constant_s must be > 0, got {self.activation_time_constant_s}")
+        if not 0.0 <= self.random_initial_fitness <= 1.0:
+            raise ValueError(f"random_initial_fitness must be in [0, 1], got {self.random_initial_fitness}")
+
+
+class FesMujocoPlant:
+    """Shared engine; subclasses say how to measure and how to draw initial states.
+
+    Args:
+        model: compiled model with direct-drive muscles (``drive_muscles_directly``); owned by this plant.
+        channel_muscles: for each channel, the names of the muscles it stimulates.
+        physiology: the physiology settings.
+    """
+
+    channel_names: tuple[str, ...]
+    measurement_names: tuple[str, ...]
+
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        channel_names: tuple[str, ...],
+        channel_muscles: tuple[tuple[str, ...], ...],
+        physiology: PhysiologyConfig,
+    ) -> None:
+        self.model = model
+        self.data = mujoco.MjData(model)
+        self.channel_names = channel_names
+        self.physiology = physiology
+        self.stimulated_muscles = tuple(name for group in channel_muscles for name in group)
+        self.muscle_names = tuple(mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, i) for i in range(model.nu))
+        self._stimulated_ids = actuator_ids(model, self.stimulated_muscles)
+        self._channel_of_muscle = np.array([c for c, group in enumerate(channel_muscles) for _ in group])
+        n_ch, n_stim = len(channel_names), len(self.stimulated_muscles)
+        curves = physiology.recruitment
+        self._curves = curves if isinstance(curves, tuple) else (curves,) * n_ch
+        if len(self._curves) != n_ch:
+            raise ValueError(f"recruitment has {len(self._curves)} curves for {n_ch} channels")
+        fraction = physiology.recruitable_fraction
+        self._fraction = np.broadcast_to(np.asarray(fraction, dtype=np.float64), (n_stim,)).copy()
+        if np.any(self._fraction <= 0) or np.any(self._fraction > 1):
+            raise ValueError(f"recruitable_fraction must be in (0, 1], got {fraction}")
+        three_cc = physiology.three_compartment
+        self.fatigue: FatigueModel = make_fatigue(
+            physiology.fatigue,
+            n_stim,
+            riener=physiology.riener,
+            three_compartment=list(three_cc) if isinstance(three_cc, tuple) else three_cc,
+        )
+        self._activation = np.zeros(n_stim)
+        self._mean_activation = np.zeros(n_stim)
+        self.time_s = 0.0
+
+    # --- subclass hooks -------------------------------------------------------------------------------------
+    def _measure_values(self) -> np.ndarray:
+        raise NotImplementedError
+
+    def _set_initial_state(self, rng: np.random.Generator | None, target: float | None) -> None:
+        """Set ``self.data`` to the initial state: the default if ``rng`` is None, else a random one."""
+        raise NotImplementedError
+
+    # --- Plant protocol -------------------------------------------------------------------------------------
+    def reset(self, rng: np.random.Generator, randomize: bool, target: float | None = None) -> Measurement:
+        mujoco.mj_resetData(self.model, self.data)
+        self._set_initial_state(rng if randomize else None, target)
+        mujoco.mj_forward(self.model, self.data)
+        self._activation[:] = 0.0
+        self._mean_activation[:] = 0.0
+        fitness = None
+        if randomize and self.physiology.fatigue is not None and self.physiology.random_initial_fitness < 1.0:
+            fitness = rng.uniform(self.physiology.random_initial_fitness, 1.0, size=len(self.stimulated_muscles))
+        self.fatigue.reset(fitness)
+        self.time_s = 0.0
+        return self._measurement()
+
+    def apply(self, stimulation: np.ndarray, dt_s: float) -> Measurement:
+        recruited = np.array([recruit(stimulation[c], curve) for c, curve in enumerate(self._curves)])
+        target = recruited[self._channel_of_muscle]
+        tau = self.physiology.activation_time_constant_s
+        self._mean_activation = mean_activation(self._activation, target, dt_s, tau)
+        self._activation = step_activation(self._activation, target, dt_s, tau)
+        fitness = self.fatigue.fitness
+        self.fatigue.step(self._mean_activation, dt_s)
+        self.data.ctrl[:] = 0.0
+        self.data.ctrl[self._stimulated_ids] = self._fraction * fitness * self._mean_activation
+        n_steps = max(1, round(dt_s / self.model.opt.timestep))
+        mujoco.mj_step(self.model, self.data, nstep=n_steps)
+        self.time_s += n_steps * self.model.opt.timestep
+        return self._measurement()
+
+    def close(self) -> None:
+        return None
+
+    def _measurement(self) -> Measurement:
+        n = self.model.nu
+        activation, fitness = np.zeros(n), np.ones(n)
+        activation[self._stimulated_ids] = self._fraction * self._mean_activation
+        fitness[self._stimulated_ids] = self.fatigue.fitness
+        return Measurement(
+            time_s=self.time_s,
+            values=self._measure_values(),
+            activation=activation,
+            fitness=fitness,
+            muscle_force_n=-self.data.actuator_force.copy(),
+        )
