@@ -8,7 +8,7 @@ that same time (both in the returned observation), so a hindsight copy with ``ta
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
@@ -42,7 +42,7 @@ class FesEnv(gym.Env):
         observation_bounds: ``(low, high)`` of the observation space (wider than the normalisation ranges).
     """
 
-    metadata: dict[str, Any] = {"render_modes": []}
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
 
     def __init__(
         self,
