@@ -42,7 +42,7 @@ def test_spaces_channels_and_info() -> None:
     assert env.unwrapped.channel_names == ("biceps", "triceps")
     assert env.unwrapped.dt == pytest.approx(0.1)
     assert obs.dtype == np.float32 and obs.shape == (3,)
-    obs, reward, terminated, truncated, info = env.step(np.array([0.3, 0.1], dtype=np.float32))
+    obs, reward, _, _, info = env.step(np.array([0.3, 0.1], dtype=np.float32))
     for key in ("fitness", "activation", "muscle_force_n", "target", "stimulation_applied", "reward_terms"):
         assert key in info
     assert info["fitness"].shape == (6,) and np.all((info["fitness"] >= 0) & (info["fitness"] <= 1))
