@@ -104,23 +104,29 @@ class FesEnv(gym.Env):
         if duration_s(self.trajectory) < self.dt:
             raise TrajectoryError(f"trajectory lasts {duration_s(self.trajectory)} s, less than one step ({self.dt})")
         self._steps_left = round(duration_s(self.trajectory) / self.dt)
+        # Targets at every control step, looked up by index on the hot path.
+        self._targets = target_at(self.trajectory, np.arange(self._steps_left + 1) * self.dt)
+        self._step_index = 0
         self.gate.reset()
         self.time_s = 0.0
-        measurement = self.plant.reset(self.np_random, randomize=randomize, target=self._target(0.0))
+        measurement = self.plant.reset(self.np_random, randomize=randomize, target=float(self._targets[0]))
         zero = np.zeros(len(self.channel_names))
-        return self._observation(measurement), self._info(measurement, zero, zero, None)
+        target = float(self._targets[0])
+        return self._observation(measurement, target), self._info(measurement, zero, zero, None, target)
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         applied = self.gate.apply(action, self.dt)
         measurement = self.plant.apply(applied, self.dt)
-        self.time_s += self.dt
+        self._step_index += 1
+        self.time_s = self._step_index * self.dt
         self._steps_left -= 1
-        obs = self._observation(measurement)
+        target = float(self._targets[min(self._step_index, len(self._targets) - 1)])
+        obs = self._observation(measurement, target)
         terms = reward_terms(
             measurement.values[self.task.tracked_index], obs[self.task.target_index], applied, self.task
         )
         truncated = self._steps_left <= 0
-        info = self._info(measurement, action, applied, terms)
+        info = self._info(measurement, action, applied, terms, target)
         return obs, float(terms["total"]), False, truncated, info
 
     def close(self) -> None:
@@ -128,14 +134,11 @@ class FesEnv(gym.Env):
         self.plant.close()
 
     # --- helpers --------------------------------------------------------------------------------------------
-    def _target(self, time_s: float) -> float:
-        return float(target_at(self.trajectory, time_s))
-
-    def _observation(self, measurement: Measurement) -> np.ndarray:
+    def _observation(self, measurement: Measurement, target: float) -> np.ndarray:
         obs = np.empty(len(self._obs_low), dtype=np.float32)
         obs[: len(measurement.values)] = measurement.values
-        obs[self.task.target_index] = self._target(self.time_s)
-        return np.clip(obs, self._obs_low, self._obs_high)
+        obs[self.task.target_index] = target
+        return np.minimum(np.maximum(obs, self._obs_low), self._obs_high)
 
     def _info(
         self,
@@ -143,6 +146,7 @@ class FesEnv(gym.Env):
         requested: object,
         applied: np.ndarray,
         terms: dict[str, np.ndarray] | None,
+        target: float,
     ) -> dict[str, Any]:
         try:
             requested_array = np.asarray(requested, dtype=np.float64).reshape(-1)
@@ -150,7 +154,7 @@ class FesEnv(gym.Env):
             requested_array = np.full(len(self.channel_names), np.nan)
         return {
             "time_s": self.time_s,
-            "target": self._target(self.time_s),
+            "target": target,
             "measured": measurement.values,
             "stimulation_requested": requested_array,
             "stimulation_applied": applied,

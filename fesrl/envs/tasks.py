@@ -77,7 +77,8 @@ def reward_terms(
     """
     error = np.abs(np.asarray(tracked, dtype=np.float64) - np.asarray(target, dtype=np.float64))
     stim = np.asarray(stimulation, dtype=np.float64)
-    cost = np.mean(stim**2, axis=-1) if spec.stimulation_cost == "square" else np.mean(stim, axis=-1)
+    per_channel = stim * stim if spec.stimulation_cost == "square" else stim
+    cost = np.add.reduce(per_channel, axis=-1) / stim.shape[-1]
     tracking = -error / spec.error_scale
     return {"tracking": tracking, "stimulation": -cost, "total": tracking - cost}
 

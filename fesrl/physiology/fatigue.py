@@ -57,7 +57,7 @@ def riener_step(fitness: np.ndarray, activation: np.ndarray, dt_s: float, params
     The ODE is linear in ``mu`` for constant ``A``: ``dmu/dt = -k (mu - mu_inf)`` with
     ``k = A/T_fat + (1-A)/T_rec`` and ``mu_inf = (mu_min A/T_fat + (1-A)/T_rec) / k``.
     """
-    a = np.clip(np.asarray(activation, dtype=np.float64), 0.0, 1.0)
+    a = np.minimum(np.maximum(activation, 0.0), 1.0)
     fatigue_rate = a / params.t_fat_s
     recovery_rate = (1.0 - a) / params.t_rec_s
     k = fatigue_rate + recovery_rate
@@ -80,7 +80,7 @@ class RienerFatigue:
         self._fitness[:] = 1.0 if fitness is None else np.clip(fitness, 0.0, 1.0)
 
     def step(self, activation: np.ndarray, dt_s: float) -> np.ndarray:
-        self._fitness = np.clip(riener_step(self._fitness, activation, dt_s, self.params), 0.0, 1.0)
+        self._fitness = np.minimum(np.maximum(riener_step(self._fitness, activation, dt_s, self.params), 0.0), 1.0)
         return self.fitness
 
 

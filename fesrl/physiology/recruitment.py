@@ -54,8 +54,16 @@ def recruit(intensity: np.ndarray | float, curve: Recruitment) -> np.ndarray:
     Returns:
         recruitment of the channel's reachable pool in [0, 1], same shape as ``intensity``.
     """
-    span = curve.saturation - curve.threshold
-    x = np.clip((np.asarray(intensity, dtype=np.float64) - curve.threshold) / span, 0.0, 1.0)
-    if curve.shape == "smoothstep":
-        x = x * x * (3.0 - 2.0 * x)
-    return x
+    return recruit_channels(intensity, curve.threshold, curve.saturation, curve.shape == "smoothstep")
+
+
+def recruit_channels(
+    intensity: np.ndarray | float,
+    threshold: np.ndarray | float,
+    saturation: np.ndarray | float,
+    smooth: np.ndarray | bool,
+) -> np.ndarray:
+    """``recruit`` for several channels at once: each argument broadcasts per channel (the plants' hot path)."""
+    x = (np.asarray(intensity, dtype=np.float64) - threshold) / (np.subtract(saturation, threshold))
+    x = np.minimum(np.maximum(x, 0.0), 1.0)
+    return np.where(smooth, x * x * (3.0 - 2.0 * x), x)

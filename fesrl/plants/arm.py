@@ -70,6 +70,7 @@ def strip_for_speed(spec: mujoco.MjSpec) -> None:
     spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
 
 
+DEG_PER_RAD = 180.0 / np.pi
 SETTLE_S = 3.0
 """Time the unstimulated arm is simulated before a test trajectory so that it starts at rest, in s."""
 
@@ -108,7 +109,7 @@ class ArmPlant(FesMujocoPlant):
         self.initial_angle_range_deg = initial_angle_range_deg
 
     def _measure_values(self) -> np.ndarray:
-        return np.degrees([self.data.qpos[self._qpos], self.data.qvel[self._qvel]])
+        return np.array([self.data.qpos[self._qpos], self.data.qvel[self._qvel]]) * DEG_PER_RAD
 
     def _set_initial_state(self, rng: np.random.Generator | None, target: float | None) -> None:
         if rng is not None:

@@ -15,7 +15,7 @@ import numpy as np
 
 from fesrl.physiology.activation import ACTIVATION_TIME_CONSTANT_S, mean_activation, step_activation
 from fesrl.physiology.fatigue import FatigueModel, RienerParams, ThreeCompartmentParams, make_fatigue
-from fesrl.physiology.recruitment import Recruitment, recruit
+from fesrl.physiology.recruitment import Recruitment, recruit_channels
 from fesrl.plants.base import Measurement
 from fesrl.plants.mujoco_muscles import actuator_ids
 
@@ -79,9 +79,12 @@ class FesMujocoPlant:
         self._channel_of_muscle = np.array([c for c, group in enumerate(channel_muscles) for _ in group])
         n_ch, n_stim = len(channel_names), len(self.stimulated_muscles)
         curves = physiology.recruitment
-        self._curves = curves if isinstance(curves, tuple) else (curves,) * n_ch
-        if len(self._curves) != n_ch:
-            raise ValueError(f"recruitment has {len(self._curves)} curves for {n_ch} channels")
+        curves = curves if isinstance(curves, tuple) else (curves,) * n_ch
+        if len(curves) != n_ch:
+            raise ValueError(f"recruitment has {len(curves)} curves for {n_ch} channels")
+        self._threshold = np.array([c.threshold for c in curves])
+        self._saturation = np.array([c.saturation for c in curves])
+        self._smooth = np.array([c.shape == "smoothstep" for c in curves])
         fraction = physiology.recruitable_fraction
         self._fraction = np.broadcast_to(np.asarray(fraction, dtype=np.float64), (n_stim,)).copy()
         if np.any(self._fraction <= 0) or np.any(self._fraction > 1):
@@ -95,6 +98,7 @@ class FesMujocoPlant:
         )
         self._activation = np.zeros(n_stim)
         self._mean_activation = np.zeros(n_stim)
+        self._zeros, self._ones = np.zeros(model.nu), np.ones(model.nu)
         self.time_s = 0.0
 
     # --- subclass hooks -------------------------------------------------------------------------------------
@@ -120,7 +124,7 @@ class FesMujocoPlant:
         return self._measurement()
 
     def apply(self, stimulation: np.ndarray, dt_s: float) -> Measurement:
-        recruited = np.array([recruit(stimulation[c], curve) for c, curve in enumerate(self._curves)])
+        recruited = recruit_channels(stimulation, self._threshold, self._saturation, self._smooth)
         target = recruited[self._channel_of_muscle]
         tau = self.physiology.activation_time_constant_s
         self._mean_activation = mean_activation(self._activation, target, dt_s, tau)
@@ -138,8 +142,7 @@ class FesMujocoPlant:
         return None
 
     def _measurement(self) -> Measurement:
-        n = self.model.nu
-        activation, fitness = np.zeros(n), np.ones(n)
+        activation, fitness = self._zeros.copy(), self._ones.copy()
         activation[self._stimulated_ids] = self._fraction * self._mean_activation
         fitness[self._stimulated_ids] = self.fatigue.fitness
         return Measurement(

@@ -60,7 +60,7 @@ def clamp_intensity(requested: object, ceilings: np.ndarray) -> np.ndarray:
     if values.shape != ceilings.shape:
         return np.zeros_like(ceilings)
     values = np.where(np.isfinite(values), values, 0.0)
-    return np.clip(values, 0.0, ceilings)
+    return np.minimum(np.maximum(values, 0.0), ceilings)
 
 
 class SafetyGate:
