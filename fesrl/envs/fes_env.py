@@ -2,8 +2,9 @@
 
 Each step: the requested stimulation passes the safety gate (``fesrl.stim.limits``), the plant holds it for one
 control period, and the task turns the measurement into the observation ``[measured..., target]`` (float32,
-physical units) and the reward. The reward of a step compares the measurement *after* the step with the target at
-that same time (both in the returned observation), so a hindsight copy with ``target := measured`` has zero error.
+physical units) and the reward. The reward of a step compares the measurement *after* the step with the target the
+controller was given *before* it (in the observation it acted on), so a hindsight copy with
+``target[t] := measured[t+1]`` has zero tracking error.
 """
 
 from __future__ import annotations
@@ -120,11 +121,10 @@ class FesEnv(gym.Env):
         self._step_index += 1
         self.time_s = self._step_index * self.dt
         self._steps_left -= 1
+        given_target = float(self._targets[min(self._step_index - 1, len(self._targets) - 1)])
         target = float(self._targets[min(self._step_index, len(self._targets) - 1)])
         obs = self._observation(measurement, target)
-        terms = reward_terms(
-            measurement.values[self.task.tracked_index], obs[self.task.target_index], applied, self.task
-        )
+        terms = reward_terms(measurement.values[self.task.tracked_index], given_target, applied, self.task)
         truncated = self._steps_left <= 0
         info = self._info(measurement, action, applied, terms, target)
         return obs, float(terms["total"]), False, truncated, info

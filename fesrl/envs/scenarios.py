@@ -58,7 +58,7 @@ def scenario_defaults(scenario: str) -> ScenarioDefaults:
 
         return ScenarioDefaults(
             control_period_s=0.05,
-            training_targets=RandomTrajectoryConfig(low=30.0, high=60.0, hold_s=(5.0, 15.0), ramp_s=(1.0, 6.0)),
+            training_targets=RandomTrajectoryConfig(low=25.0, high=50.0, hold_s=(5.0, 15.0), ramp_s=(1.0, 6.0)),
             recruitment=CYCLING_RECRUITMENT,
             recruitable_fraction=CYCLING_RECRUITABLE_FRACTION,
             observation_bounds=((0.0, -300.0, -20.0), (360.0, 300.0, 100.0)),

@@ -119,10 +119,13 @@ def horizontal_6min() -> np.ndarray:
 
 
 def cadence_steps() -> np.ndarray:
-    """Cycling test ``cadence_steps``: 4 min of cadence steps (RPM) with 2 s transitions, like Fig. 4g."""
+    """Cycling test ``cadence_steps``: 4 min of cadence steps between 30 and 45 RPM with 2 s transitions (Fig. 4g).
+
+    The range is what the loaded model sustains under fatigue (about 27-55 RPM rested, fatigue off).
+    """
     return _piecewise(
-        (0, 35), (30, 35), (2, 45), (28, 45), (2, 55), (28, 55), (2, 40), (28, 40),
-        (2, 50), (28, 50), (2, 35), (28, 35), (2, 45), (28, 45), (2, 55), (28, 55),
+        (0, 35), (30, 35), (2, 45), (28, 45), (2, 30), (28, 30), (2, 40), (28, 40),
+        (2, 45), (28, 45), (2, 35), (28, 35), (2, 40), (28, 40), (2, 30), (28, 30),
     )  # fmt: skip
 
 

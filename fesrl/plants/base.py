@@ -34,6 +34,8 @@ class Plant(Protocol):
 
     channel_names: tuple[str, ...]
     """Stimulation channels, in the order of the stimulation vector."""
+    channel_muscles: tuple[tuple[str, ...], ...]
+    """For each channel, the muscles it stimulates (names from ``muscle_names``)."""
     muscle_names: tuple[str, ...]
     """Muscles reported in ``Measurement`` arrays."""
     measurement_names: tuple[str, ...]

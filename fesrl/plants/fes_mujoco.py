@@ -72,6 +72,7 @@ class FesMujocoPlant:
         self.model = model
         self.data = mujoco.MjData(model)
         self.channel_names = channel_names
+        self.channel_muscles = channel_muscles
         self.physiology = physiology
         self.stimulated_muscles = tuple(name for group in channel_muscles for name in group)
         self.muscle_names = tuple(mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, i) for i in range(model.nu))

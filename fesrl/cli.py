@@ -1,0 +1,122 @@
+"""The ``fesrl`` command: ``fesrl run | train | eval | tune [overrides...]`` on Hydra.
+
+Hydra has no subcommands, so ``main`` takes the first argument as the command, checks the overrides by composing
+the config first (so a user error is one line and exit code 2, before anything is written), and hands the rest
+to a ``@hydra.main`` function with ``command=<name>`` and ``hydra.job.name=<name>`` added.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import hydra
+from hydra.core.hydra_config import HydraConfig
+from hydra.errors import HydraException, MissingConfigException
+from omegaconf import DictConfig
+from omegaconf.errors import OmegaConfBaseException
+
+from fesrl.config import ConfigError
+
+COMMANDS = ("run", "train", "eval", "tune")
+USAGE = f"""usage: fesrl {{{",".join(COMMANDS)}}} [-m] [key=value ...] [--cfg job] [--help]
+
+  run    prepare the default controller (tune or train), evaluate it, print a results table
+  train  train a controller (controller=pid tunes it)
+  eval   evaluate a controller on the scenario's test trajectories (or task.trajectory=<file.csv>)
+  tune   tune PID gains by CMA-ES
+
+groups: scenario=vertical|horizontal|cycling  controller=pid  stimulator=sim  profile=quick|paper
+examples: fesrl run; fesrl eval controller=pid scenario=horizontal; fesrl tune -m seed=0,1,2
+"""
+EXIT_USER_ERROR = 2
+FLAGS_WITH_VALUE = ("--cfg", "-c", "--package", "-p", "--config-path", "-cp", "--config-name", "-cn",
+                    "--config-dir", "-cd", "--experimental-rerun", "--shell-completion", "-sc")  # fmt: skip
+INFO_CHOICES = ("all", "config", "defaults", "defaults-tree", "plugins", "searchpath")
+HYDRA_FLAGS_WITHOUT_CHECK = ("--cfg", "-c", "--help", "-h", "--hydra-help", "--info", "-i", "--resolve")
+
+
+def fail(message: str) -> None:
+    """Print a one-line user error and exit with code 2."""
+    print(f"fesrl: error: {message}", file=sys.stderr)
+    raise SystemExit(EXIT_USER_ERROR)
+
+
+def missing_config_message(error: MissingConfigException) -> str:
+    """One line from Hydra's 'Could not find' error: the bad option and the choices."""
+    missing = error.missing_cfg_file or ""
+    group, _, option = missing.rpartition("/")
+    if group and error.options is not None:
+        return f"unknown {group} option {option!r}; choose one of: {', '.join(error.options)}"
+    return str(error).splitlines()[0]
+
+
+def precheck(command: str, overrides: list[str]) -> None:
+    """Compose the config with ``overrides`` and run the value checks; ``fail`` on any user error."""
+    from hydra import compose, initialize_config_module
+
+    from fesrl.experiment import check
+
+    try:
+        with initialize_config_module(config_module="fesrl.configs", version_base="1.3"):
+            cfg = compose(config_name="config", overrides=[*overrides, f"command={command}"])
+        check(cfg)
+    except MissingConfigException as error:
+        fail(missing_config_message(error))
+    except (HydraException, OmegaConfBaseException) as error:
+        fail(str(error).strip().splitlines()[0])
+    except ConfigError as error:
+        fail(str(error))
+
+
+@hydra.main(version_base="1.3", config_path="configs", config_name="config")
+def hydra_entry(cfg: DictConfig) -> None:
+    from fesrl.experiment import execute
+
+    try:
+        execute(cfg, Path(HydraConfig.get().runtime.output_dir))
+    except ConfigError as error:
+        fail(str(error))
+    except KeyboardInterrupt:
+        print("fesrl: interrupted", file=sys.stderr)
+        raise SystemExit(130) from None
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Entry point of the ``fesrl`` console script."""
+    args = list(sys.argv[1:] if argv is None else argv)
+    if not args or args[0] in ("-h", "--help", "help"):
+        print(USAGE)
+        raise SystemExit(0 if args else EXIT_USER_ERROR)
+    command, rest = args[0], args[1:]
+    if command not in COMMANDS:
+        fail(f"unknown command {command!r}; choose one of: {', '.join(COMMANDS)}")
+    overrides, flags = split_arguments(rest)
+    multirun = any(a in ("-m", "--multirun") for a in flags)
+    if not multirun and not any(a in HYDRA_FLAGS_WITHOUT_CHECK for a in flags):
+        precheck(command, overrides)
+    # Hydra's argparse wants the overrides in one contiguous run.
+    sys.argv = [f"fesrl {command}", *overrides, f"command={command}", f"hydra.job.name={command}", *flags]
+    hydra_entry()
+
+
+def split_arguments(args: list[str]) -> tuple[list[str], list[str]]:
+    """Split Hydra arguments into overrides (``key=value``) and flags with their values, order kept in each."""
+    overrides, flags = [], []
+    expecting_value = False
+    for arg in args:
+        if expecting_value:
+            flags.append(arg)
+            expecting_value = False
+        elif arg.startswith("-"):
+            flags.append(arg)
+            expecting_value = arg in FLAGS_WITH_VALUE
+        elif flags and flags[-1] in ("--info", "-i") and arg in INFO_CHOICES:
+            flags.append(arg)
+        else:
+            overrides.append(arg)
+    return overrides, flags
+
+
+if __name__ == "__main__":
+    main()

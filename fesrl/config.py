@@ -1,0 +1,114 @@
+"""Checks on a composed experiment config: a wrong value fails before anything runs, with one line naming it."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+from omegaconf import DictConfig, OmegaConf
+
+
+class ConfigError(ValueError):
+    """A user error in the config or the command line: printed as one line, exit code 2."""
+
+
+def _get(cfg: DictConfig, key: str) -> Any:
+    return OmegaConf.select(cfg, key, throw_on_missing=False)
+
+
+def require_number(
+    cfg: DictConfig,
+    key: str,
+    *,
+    low: float | None = None,
+    high: float | None = None,
+    low_open: bool = False,
+    integer: bool = False,
+    optional: bool = False,
+) -> float | int | None:
+    """The number at ``key``, checked against its type and range; raises ``ConfigError`` naming the value."""
+    value = _get(cfg, key)
+    if value is None and optional:
+        return None
+    kind = "an integer" if integer else "a number"
+    if isinstance(value, bool) or not isinstance(value, int | float) or (integer and not isinstance(value, int)):
+        raise ConfigError(f"{key}={value!r} must be {kind}")
+    if not math.isfinite(value):
+        raise ConfigError(f"{key}={value!r} must be finite")
+    if low is not None and (value <= low if low_open else value < low):
+        raise ConfigError(f"{key}={value!r} must be {'>' if low_open else '>='} {low}")
+    if high is not None and value > high:
+        raise ConfigError(f"{key}={value!r} must be <= {high}")
+    return value
+
+
+def require_choice(cfg: DictConfig, key: str, choices: tuple[Any, ...]) -> Any:
+    """The value at ``key``, one of ``choices``."""
+    value = _get(cfg, key)
+    if value not in choices:
+        raise ConfigError(f"{key}={value!r} is not one of {', '.join(map(str, choices))}")
+    return value
+
+
+def require_file(cfg: DictConfig, key: str, optional: bool = True) -> Path | None:
+    """An existing file named at ``key`` (relative paths from the directory the command was started in)."""
+    value = _get(cfg, key)
+    if value is None and optional:
+        return None
+    if not isinstance(value, str) or not value:
+        raise ConfigError(f"{key}={value!r} must be a file path")
+    path = Path(value).expanduser()
+    if not path.is_file():
+        raise ConfigError(f"{key}={value}: no such file")
+    return path
+
+
+def check_common(cfg: DictConfig) -> None:
+    """Checks every command needs: seed, scenario env settings, stimulator limits, task trajectory."""
+    require_number(cfg, "seed", low=0, integer=True)
+    require_choice(cfg, "scenario.env.fatigue", ("riener", "3cc", "none", None))
+    require_number(cfg, "scenario.env.control_period_s", low=0.0, low_open=True, high=1.0)
+    require_number(cfg, "scenario.env.episode_s", low=0.0, low_open=True)
+    require_number(cfg, "scenario.env.error_scale", low=0.0, low_open=True)
+    require_number(cfg, "stimulator.max_intensity", low=0.0, low_open=True, high=1.0)
+    require_number(cfg, "stimulator.max_slew_per_s", low=0.0, low_open=True, optional=True)
+    require_file(cfg, "task.trajectory")
+
+
+def check_pid(cfg: DictConfig) -> None:
+    """Checks of the PID controller's settings (gains, tuning budget, bounds)."""
+    for scenario in ("vertical", "horizontal", "cycling"):
+        for gain in ("kp", "ki", "kd"):
+            require_number(cfg, f"controller.default_gains.{scenario}.{gain}", low=0.0)
+    require_file(cfg, "controller.gains")
+    require_number(cfg, "controller.derivative_filter_s", low=0.0)
+    require_number(cfg, "controller.tune.evaluations", low=1, integer=True)
+    require_number(cfg, "controller.tune.episodes_per_evaluation", low=1, integer=True)
+    require_number(cfg, "controller.tune.episode_s", low=0.0, low_open=True)
+    require_number(cfg, "controller.tune.sigma0", low=0.0, low_open=True)
+    require_number(cfg, "controller.tune.workers", low=1, integer=True)
+    low, high = _get(cfg, "controller.tune.log10_gain_bounds.low"), _get(cfg, "controller.tune.log10_gain_bounds.high")
+    for key in ("low", "high"):
+        require_number(cfg, f"controller.tune.log10_gain_bounds.{key}", low=-12.0, high=6.0)
+    if not low < high:
+        raise ConfigError(f"controller.tune.log10_gain_bounds: low={low} must be < high={high}")
+
+
+def trajectory_from_csv(path: Path) -> Any:
+    """Read a ``time_s,target`` CSV (header row optional) as an ``(N, 2)`` array; raises ``ConfigError``."""
+    import numpy as np
+
+    try:
+        text = path.read_text()
+        rows = [line for line in text.splitlines() if line.strip()]
+        if rows and not rows[0].split(",")[0].strip().lstrip("-").replace(".", "", 1).isdigit():
+            header = [c.strip() for c in rows[0].split(",")]
+            if header[:2] != ["time_s", "target"]:
+                raise ConfigError(f"task.trajectory={path}: header must be 'time_s,target', got {rows[0]!r}")
+            rows = rows[1:]
+        return np.array([[float(c) for c in row.split(",")[:2]] for row in rows])
+    except (OSError, ValueError, IndexError) as error:
+        if isinstance(error, ConfigError):
+            raise
+        raise ConfigError(f"task.trajectory={path}: cannot read as time_s,target CSV ({error})") from None

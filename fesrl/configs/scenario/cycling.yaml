@@ -1,0 +1,8 @@
+# FES cycling: 18-muscle legs on a frictionless crank; 6 channels (rect_fem, glut_max, hamstrings; right, left).
+name: cycling
+env:
+  fatigue: riener
+  control_period_s: 0.05     # 20 Hz: 15 deg of crank per step at 50 RPM
+  episode_s: 90.0
+  error_scale: 2.0           # RPM of cadence error that cost one reward unit
+test_trajectories: [cadence_steps]

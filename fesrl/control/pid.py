@@ -1,0 +1,323 @@
+"""PID baselines: the pure PID step and one ``Controller`` that maps its output onto each scenario's channels.
+
+- ``vertical``: error in deg -> biceps intensity in [0, 1].
+- ``horizontal``: error in deg -> signed output in [-1, 1]; positive drives the biceps channel, negative the triceps.
+- ``cycling``: cadence error in RPM -> intensity in [0, 1], multiplied channel by channel by de Sousa et al.'s (2016)
+  crank-angle muscle-selection pattern (``fesrl.plants.cycling_model.muscle_selection_pattern``).
+
+The PID (``pid_step``) uses conditional integration as anti-windup (the integrator is frozen while the output is
+saturated and the error would push it further into saturation: Astrom & Hagglund, "Advanced PID Control", 2006,
+sec. 3.5), a derivative on the low-pass filtered measurement rather than on the error (no kick on target steps), and
+an output clamped to ``[output_min, output_max]``. The only tuned parameters are the three gains; ``bias`` is a fixed
+feed-forward offset, 0 by default.
+
+This module is pure: it imports no MuJoCo (the cycling pattern is imported only when a cycling controller is built
+without one).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from fesrl.control.base import Transition
+from fesrl.envs.tasks import TaskSpec, arm_task, cycling_task
+
+SCENARIOS = ("vertical", "horizontal", "cycling")
+PID_FILE_FORMAT = "fesrl-pid-v1"
+
+CONTROL_PERIOD_S = {"vertical": 0.1, "horizontal": 0.1, "cycling": 0.05}
+"""Default control period of each scenario (``fesrl.envs.scenarios.scenario_defaults``)."""
+
+PatternFn = Callable[[float, float], np.ndarray]
+"""``(crank_angle_deg, cadence_rpm) -> (6,)`` on/off stimulation pattern in channel order."""
+
+CRANK_ANGLE_INDEX = 0
+"""Index of the crank angle (deg) in the cycling observation (``fesrl.envs.tasks.cycling_task``)."""
+DEG_S_PER_RPM = 6.0
+
+
+class PidFileError(ValueError):
+    """A saved PID file that cannot be used (missing, broken, or for another scenario)."""
+
+
+@dataclass(frozen=True)
+class PidGains:
+    """PID gains on the tracking error (deg for the arm, RPM for cycling).
+
+    Attributes:
+        kp: proportional gain, intensity per deg (or per RPM).
+        ki: integral gain, intensity per (deg s) (or per (RPM s)).
+        kd: derivative gain, intensity per (deg/s) (or per (RPM/s)), i.e. s/deg; acts on the filtered measurement.
+    """
+
+    kp: float
+    ki: float
+    kd: float
+
+    def __post_init__(self) -> None:
+        for name in ("kp", "ki", "kd"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"PID gain {name} must be finite and >= 0, got {value}")
+
+    def as_array(self) -> np.ndarray:
+        """``[kp, ki, kd]`` as float64, shape (3,)."""
+        return np.array([self.kp, self.ki, self.kd], dtype=np.float64)
+
+    @classmethod
+    def from_array(cls, values: np.ndarray | list[float] | tuple[float, ...]) -> PidGains:
+        """Gains from ``[kp, ki, kd]``."""
+        kp, ki, kd = (float(v) for v in values)
+        return cls(kp, ki, kd)
+
+
+@dataclass(frozen=True)
+class PidConfig:
+    """The fixed (untuned) part of a PID.
+
+    Attributes:
+        output_min: lower clamp of the output (0 for a unipolar intensity, -1 for the horizontal arm's split).
+        output_max: upper clamp of the output.
+        derivative_filter_s: time constant (s) of the first-order low-pass on the measurement that the derivative
+            acts on; 0 differentiates the raw measurement.
+        bias: feed-forward offset added to the output before clamping (intensity); 0: the integrator carries the
+            load (gravity on the vertical arm) by itself.
+    """
+
+    output_min: float = 0.0
+    output_max: float = 1.0
+    derivative_filter_s: float = 0.1
+    bias: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not self.output_min < self.output_max:
+            raise ValueError(f"output_min ({self.output_min}) must be < output_max ({self.output_max})")
+        if not self.derivative_filter_s >= 0:
+            raise ValueError(f"derivative_filter_s must be >= 0, got {self.derivative_filter_s}")
+
+    @classmethod
+    def for_scenario(cls, scenario: str, **overrides: float) -> PidConfig:
+        """The default config of ``scenario``: output range [-1, 1] for ``horizontal``, else [0, 1]."""
+        _check_scenario(scenario)
+        output_min = -1.0 if scenario == "horizontal" else 0.0
+        return replace(cls(output_min=output_min, output_max=1.0), **overrides)
+
+
+@dataclass(frozen=True)
+class PidState:
+    """PID memory between steps.
+
+    Attributes:
+        integral: time integral of the error (deg s or RPM s).
+        filtered_measurement: low-pass filtered measurement (deg or RPM); ``None`` before the first step.
+    """
+
+    integral: float = 0.0
+    filtered_measurement: float | None = None
+
+
+def pid_step(
+    state: PidState, error: float, measurement: float, dt_s: float, gains: PidGains, config: PidConfig
+) -> tuple[float, PidState]:
+    """One PID step.
+
+    ``u = bias + kp * e + ki * integral(e) - kd * d(filtered measurement)/dt``, clamped to the output range. The
+    derivative acts on the measurement (for a constant target ``de/dt = -dy/dt``), filtered by a first-order
+    low-pass ``y_f += dt / (tau + dt) * (y - y_f)`` (backward Euler); on the first step the filter starts at the
+    measurement, so the derivative is 0. Anti-windup by conditional integration: the new error is integrated unless
+    the output would then be saturated and the error pushes it further out, in which case the integral is kept.
+
+    Args:
+        state: memory from the previous step.
+        error: target - measurement (deg or RPM).
+        measurement: the measured tracked quantity (deg or RPM).
+        dt_s: time since the previous step (s), > 0.
+        gains: the gains.
+        config: output range, derivative filter, bias.
+
+    Returns:
+        ``(output, new_state)``; output in ``[output_min, output_max]``.
+    """
+    if not dt_s > 0:
+        raise ValueError(f"dt_s must be > 0, got {dt_s}")
+    previous = measurement if state.filtered_measurement is None else state.filtered_measurement
+    alpha = dt_s / (config.derivative_filter_s + dt_s)
+    filtered = previous + alpha * (measurement - previous)
+    derivative = (filtered - previous) / dt_s
+    fixed_part = config.bias + gains.kp * error - gains.kd * derivative
+    integral = state.integral + error * dt_s
+    unclamped = fixed_part + gains.ki * integral
+    winding_up = (unclamped > config.output_max and error > 0) or (unclamped < config.output_min and error < 0)
+    if winding_up:
+        integral = state.integral
+        unclamped = fixed_part + gains.ki * integral
+    output = min(max(unclamped, config.output_min), config.output_max)
+    return output, PidState(integral=integral, filtered_measurement=filtered)
+
+
+def split_signed(output: float) -> np.ndarray:
+    """Horizontal arm: signed output in [-1, 1] -> ``[biceps, triceps]`` intensities, one of them 0."""
+    return np.array([max(output, 0.0), max(-output, 0.0)])
+
+
+def _check_scenario(scenario: str) -> None:
+    if scenario not in SCENARIOS:
+        raise ValueError(f"unknown scenario {scenario!r}; choose one of {', '.join(SCENARIOS)}")
+
+
+def _task(scenario: str) -> TaskSpec:
+    return cycling_task() if scenario == "cycling" else arm_task(scenario)
+
+
+def _no_pattern(crank_angle_deg: float, cadence_rpm: float) -> np.ndarray:
+    raise RuntimeError("the arm scenarios have no muscle-selection pattern")
+
+
+def _default_pattern() -> PatternFn:
+    from fesrl.plants.cycling_model import muscle_selection_pattern  # imports MuJoCo: only when needed
+
+    return muscle_selection_pattern
+
+
+DEFAULT_GAINS: dict[str, PidGains] = {
+    "vertical": PidGains(kp=0.0078, ki=0.045, kd=0.0018),
+    "horizontal": PidGains(kp=0.0078, ki=0.045, kd=0.0018),
+    "cycling": PidGains(kp=0.105, ki=0.047, kd=0.0),
+}
+"""Starting gains per scenario. Arm: the measured vertical-elbow anchor (shared/reference/measured.md); cycling: de
+Sousa et al.'s Kp = 1.0 /(rad/s), Ki = 0.45 /rad converted to RPM (1 RPM = 0.1047 rad/s)."""
+
+
+class PidController:
+    """A PID baseline implementing the ``Controller`` protocol for one scenario.
+
+    Args:
+        scenario: ``vertical``, ``horizontal`` or ``cycling``.
+        gains: PID gains (per deg or per RPM); ``None`` for ``DEFAULT_GAINS[scenario]``.
+        dt_s: control period (s), ``env.unwrapped.dt``; ``None`` for the scenario's default.
+        config: fixed PID settings; ``None`` for ``PidConfig.for_scenario(scenario)``.
+        pattern: cycling only: ``(crank_angle_deg, cadence_rpm) -> (6,)`` muscle-selection pattern; ``None`` for
+            de Sousa's (``fesrl.plants.cycling_model.muscle_selection_pattern``, which shifts the windows earlier
+            with cadence).
+        pattern_lookahead_s: cycling only: the pattern is read at the crank angle this far ahead (s); ``None`` for
+            half a control period, the middle of the interval over which the intensity is held.
+    """
+
+    def __init__(
+        self,
+        scenario: str,
+        gains: PidGains | None = None,
+        dt_s: float | None = None,
+        config: PidConfig | None = None,
+        pattern: PatternFn | None = None,
+        pattern_lookahead_s: float | None = None,
+    ) -> None:
+        _check_scenario(scenario)
+        self.scenario = scenario
+        self.gains = DEFAULT_GAINS[scenario] if gains is None else gains
+        self.dt_s = CONTROL_PERIOD_S[scenario] if dt_s is None else float(dt_s)
+        if not self.dt_s > 0:
+            raise ValueError(f"dt_s must be > 0, got {self.dt_s}")
+        self.config = PidConfig.for_scenario(scenario) if config is None else config
+        self.task = _task(scenario)
+        self.channels = {"vertical": 1, "horizontal": 2, "cycling": 6}[scenario]
+        self.pattern_lookahead_s = 0.5 * self.dt_s if pattern_lookahead_s is None else float(pattern_lookahead_s)
+        self._pattern: PatternFn = _no_pattern
+        if scenario == "cycling":
+            self._pattern = _default_pattern() if pattern is None else pattern
+        self.state = PidState()
+        self.last_output = 0.0
+        """The PID output of the last ``act`` (before the channel mapping)."""
+
+    # --- Controller protocol --------------------------------------------------------------------------------
+    def reset(self, obs: np.ndarray) -> None:
+        """Forget the integral; the derivative filter starts at ``obs``'s measurement."""
+        measured = float(np.asarray(obs, dtype=np.float64)[self.task.tracked_index])
+        self.state = PidState(integral=0.0, filtered_measurement=measured)
+        self.last_output = 0.0
+
+    def act(self, obs: np.ndarray, explore: bool = False) -> np.ndarray:
+        """Intensity per channel (float32, ``(channels,)``) for ``obs = [measured..., target]``; ``explore`` is
+        ignored (a PID is deterministic)."""
+        values = np.asarray(obs, dtype=np.float64)
+        measured, target = float(values[self.task.tracked_index]), float(values[self.task.target_index])
+        self.last_output, self.state = pid_step(
+            self.state, target - measured, measured, self.dt_s, self.gains, self.config
+        )
+        return self._to_channels(self.last_output, values).astype(np.float32)
+
+    def observe(self, transition: Transition) -> None:
+        """A PID does not learn: nothing to record."""
+
+    def learn(self) -> dict[str, float]:
+        """A PID does not learn: no metrics."""
+        return {}
+
+    def save(self, path: Path) -> None:
+        """Write scenario, gains, control period and config as JSON, atomically (temporary file, then rename)."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        payload = {
+            "format": PID_FILE_FORMAT,
+            "scenario": self.scenario,
+            "gains": asdict(self.gains),
+            "dt_s": self.dt_s,
+            "config": asdict(self.config),
+            "pattern_lookahead_s": self.pattern_lookahead_s,
+        }
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+        try:
+            with os.fdopen(fd, "w") as f:
+                json.dump(payload, f, indent=2)
+                f.write("\n")
+                f.flush()
+                os.fsync(f.fileno())
+            os.replace(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+
+    @classmethod
+    def load(cls, path: Path, expected_scenario: str | None = None, pattern: PatternFn | None = None) -> PidController:
+        """A controller from a file written by :meth:`save`.
+
+        Raises:
+            PidFileError: the file is missing or broken, or was written for another scenario than
+                ``expected_scenario``.
+        """
+        try:
+            payload = json.loads(Path(path).read_text())
+        except (OSError, ValueError) as exc:
+            raise PidFileError(f"cannot read PID file {path}: {type(exc).__name__}: {exc}") from exc
+        if not isinstance(payload, dict) or payload.get("format") != PID_FILE_FORMAT:
+            raise PidFileError(f"{path} is not a {PID_FILE_FORMAT} file")
+        try:
+            scenario = payload["scenario"]
+            gains = PidGains(**payload["gains"])
+            config = PidConfig(**payload["config"])
+            dt_s, lookahead_s = float(payload["dt_s"]), float(payload["pattern_lookahead_s"])
+        except (KeyError, TypeError, ValueError) as exc:
+            raise PidFileError(f"PID file {path} has broken contents: {exc}") from exc
+        if expected_scenario is not None and scenario != expected_scenario:
+            raise PidFileError(f"PID file {path} is for scenario '{scenario}', expected '{expected_scenario}'")
+        return cls(scenario, gains, dt_s, config, pattern=pattern, pattern_lookahead_s=lookahead_s)
+
+    from_file = load
+
+    # --- helpers --------------------------------------------------------------------------------------------
+    def _to_channels(self, output: float, obs: np.ndarray) -> np.ndarray:
+        if self.scenario == "vertical":
+            return np.array([output])
+        if self.scenario == "horizontal":
+            return split_signed(output)
+        crank_angle_deg, cadence_rpm = float(obs[CRANK_ANGLE_INDEX]), float(obs[self.task.tracked_index])
+        ahead_deg = crank_angle_deg + cadence_rpm * DEG_S_PER_RPM * self.pattern_lookahead_s
+        return output * np.asarray(self._pattern(ahead_deg, cadence_rpm), dtype=np.float64)

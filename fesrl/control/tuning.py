@@ -1,0 +1,227 @@
+"""Tune a scenario's PID gains with CMA-ES (``cma``) on random training trajectories.
+
+The search runs in ``log10`` gain space within bounds (gains span decades; ``sigma0 = 1`` explores a decade around
+the start, as in shared/reference/measured.md). The fitness of a candidate is the mean tracking RMSE (deg or RPM)
+over ``episodes_per_eval`` random training episodes, fatigue on, drawn from a fixed set of seeds shared by every
+candidate (common random numbers): the fitness is a deterministic function of the gains, so one seed gives one
+result whatever the worker count. Episodes run in worker processes, each holding one env per scenario.
+"""
+
+from __future__ import annotations
+
+import math
+import multiprocessing
+import sys
+import tempfile
+import time
+import warnings
+from concurrent.futures import Executor, ProcessPoolExecutor
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from fesrl.control.pid import DEFAULT_GAINS, PidConfig, PidController, PidGains
+
+FAILED_RMSE = 1e3
+"""Fitness given to a candidate whose episode produced a non-finite error (never seen so far)."""
+
+LOG10_BOUNDS: dict[str, tuple[tuple[float, float, float], tuple[float, float, float]]] = {
+    "vertical": ((-5.0, -5.0, -6.0), (0.0, 0.0, -1.0)),
+    "horizontal": ((-5.0, -5.0, -6.0), (0.0, 0.0, -1.0)),
+    "cycling": ((-4.0, -4.0, -6.0), (1.0, 1.0, 0.0)),
+}
+"""``(lower, upper)`` bounds of ``log10([kp, ki, kd])`` per scenario: from gains that do nothing within an episode
+(1e-5 /deg against errors under 100 deg) to gains that saturate the output at 1 deg (or 0.1 RPM) of error."""
+
+
+@dataclass(frozen=True)
+class TuningResult:
+    """Outcome of ``tune_pid``.
+
+    Attributes:
+        gains: the best gains found.
+        best_rmse: their fitness, mean RMSE over the training episodes (deg or RPM).
+        initial_rmse: fitness of the starting gains.
+        history: one entry per evaluation, in order: ``{"evaluation", "generation", "kp", "ki", "kd", "rmse"}``
+            (generation 0 is the starting guess).
+        wall_s: wall-clock time of the search (s).
+        evaluations: number of fitness evaluations made.
+        episode_seeds: the fixed env seeds of the training episodes.
+    """
+
+    gains: PidGains
+    best_rmse: float
+    initial_rmse: float
+    history: list[dict[str, float]] = field(repr=False)
+    wall_s: float
+    evaluations: int
+    episode_seeds: tuple[int, ...]
+
+
+# --- fitness, run in worker processes -----------------------------------------------------------------------------
+_WORKER_ENVS: dict[tuple[str, tuple[tuple[str, Any], ...]], Any] = {}
+
+
+def _env_key(scenario: str, env_kwargs: dict[str, Any]) -> tuple[str, tuple[tuple[str, Any], ...]]:
+    return scenario, tuple(sorted((k, tuple(v) if isinstance(v, list) else v) for k, v in env_kwargs.items()))
+
+
+def episode_rmse(
+    scenario: str, env_kwargs: dict[str, Any], gains: tuple[float, float, float], config: PidConfig, seed: int
+) -> float:
+    """RMSE (deg or RPM) of one random training episode of ``scenario`` seeded ``seed`` under a PID of ``gains``.
+
+    The env is built once per process and kept (building the cycling model takes a while).
+    """
+    from fesrl.control.rollout import run_episode
+    from fesrl.envs.scenarios import make_env
+
+    key = _env_key(scenario, env_kwargs)
+    if key not in _WORKER_ENVS:
+        _WORKER_ENVS[key] = make_env(scenario, **env_kwargs)
+    env = _WORKER_ENVS[key]
+    controller = PidController(scenario, PidGains.from_array(gains), dt_s=env.unwrapped.dt, config=config)
+    value = run_episode(env, controller, seed=seed).rmse
+    return value if math.isfinite(value) else FAILED_RMSE
+
+
+def _fitness(
+    executor: Executor | None,
+    scenario: str,
+    env_kwargs: dict[str, Any],
+    config: PidConfig,
+    candidates: list[np.ndarray],
+    seeds: tuple[int, ...],
+) -> list[float]:
+    """Mean episode RMSE of each candidate (gains, not logs); episodes in the pool, or here if ``executor`` is None."""
+    jobs = [(scenario, env_kwargs, tuple(float(g) for g in c), config, s) for c in candidates for s in seeds]
+    if executor is None:
+        values = [episode_rmse(*job) for job in jobs]
+    else:
+        values = list(executor.map(episode_rmse, *zip(*jobs, strict=True)))
+    per_candidate = np.asarray(values, dtype=np.float64).reshape(len(candidates), len(seeds))
+    return [float(v) for v in per_candidate.mean(axis=1)]
+
+
+# --- the search ----------------------------------------------------------------------------------------------------
+def _episode_seeds(seed: int, episodes: int) -> tuple[int, ...]:
+    return tuple(int(s) for s in np.random.SeedSequence([seed, 1]).generate_state(episodes))
+
+
+def _cma_seed(seed: int) -> int:
+    # cma treats seed 0 (and None) as "seed from the clock": derive a nonzero one.
+    return int(np.random.SeedSequence([seed, 2]).generate_state(1)[0]) % (2**31 - 2) + 1
+
+
+def tune_pid(
+    scenario: str,
+    env_kwargs: dict[str, Any] | None = None,
+    budget_evaluations: int = 150,
+    episodes_per_eval: int = 3,
+    episode_s: float = 90.0,
+    workers: int = 2,
+    seed: int = 0,
+    progress: bool = False,
+    *,
+    initial_gains: PidGains | None = None,
+    sigma0: float = 1.0,
+    popsize: int | None = None,
+    log10_bounds: tuple[tuple[float, ...], tuple[float, ...]] | None = None,
+    config: PidConfig | None = None,
+    output_dir: str | None = None,
+) -> TuningResult:
+    """Tune the PID gains of ``scenario`` with CMA-ES in ``log10`` gain space.
+
+    Args:
+        scenario: ``vertical``, ``horizontal`` or ``cycling``.
+        env_kwargs: keyword arguments of ``make_env`` (fatigue on by default); ``episode_s`` is set from the
+            argument below.
+        budget_evaluations: the most fitness evaluations (the starting guess counts as one); whole CMA-ES
+            generations only, at least one.
+        episodes_per_eval: random training episodes per evaluation (K).
+        episode_s: length of a training episode (s).
+        workers: worker processes for the episodes; 1 runs them in this process.
+        seed: the one seed: fixes CMA-ES's samples and the training episodes.
+        progress: print one line per generation to stderr.
+        initial_gains: starting point; ``None`` for ``DEFAULT_GAINS[scenario]``.
+        sigma0: initial CMA-ES step size in decades of gain.
+        popsize: CMA-ES population size; ``None`` for cma's default (7 for 3 gains).
+        log10_bounds: ``(lower, upper)`` of ``log10([kp, ki, kd])``; ``None`` for ``LOG10_BOUNDS[scenario]``.
+        config: fixed PID settings; ``None`` for ``PidConfig.for_scenario(scenario)``.
+        output_dir: where cma may write its logs (``outcmaes`` files); ``None`` writes none.
+
+    Returns:
+        the best gains and the search's record.
+    """
+    import cma  # after the worker-side helpers: the workers never need it
+
+    if budget_evaluations < 2:
+        raise ValueError(f"budget_evaluations must be >= 2 (the start and one candidate), got {budget_evaluations}")
+    if episodes_per_eval < 1 or workers < 1:
+        raise ValueError(f"episodes_per_eval and workers must be >= 1, got {episodes_per_eval} and {workers}")
+    env_kwargs = {**(env_kwargs or {}), "episode_s": float(episode_s)}
+    config = PidConfig.for_scenario(scenario) if config is None else config
+    start = DEFAULT_GAINS[scenario] if initial_gains is None else initial_gains
+    lower, upper = np.asarray(LOG10_BOUNDS[scenario] if log10_bounds is None else log10_bounds, dtype=np.float64)
+    x0 = np.clip(np.log10(np.maximum(start.as_array(), 10.0**lower)), lower, upper)
+    seeds = _episode_seeds(seed, episodes_per_eval)
+    options: dict[str, Any] = {
+        "bounds": [list(lower), list(upper)],
+        "seed": _cma_seed(seed),
+        "verbose": -9,
+        "verb_disp": 0,
+        "verb_log": 0 if output_dir is None else 1,
+        "verb_filenameprefix": str(output_dir or tempfile.gettempdir()) + "/outcmaes_",
+    }
+    if popsize is not None:
+        options["popsize"] = popsize
+
+    began = time.perf_counter()
+    executor = None
+    if workers > 1:
+        executor = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"))
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # cma warns about a missing matplotlib and about bounds handling
+            es = cma.CMAEvolutionStrategy(list(x0), sigma0, options)
+        initial_rmse = _fitness(executor, scenario, env_kwargs, config, [10.0**x0], seeds)[0]
+        history = [_record(0, 0, 10.0**x0, initial_rmse)]
+        best_x, best_rmse = 10.0**x0, initial_rmse
+        generation = 0
+        while generation == 0 or len(history) + es.popsize <= budget_evaluations:
+            generation += 1
+            log_candidates = es.ask()
+            gains = [10.0 ** np.asarray(x) for x in log_candidates]
+            values = _fitness(executor, scenario, env_kwargs, config, gains, seeds)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                es.tell(log_candidates, values)
+            for g, v in zip(gains, values, strict=True):
+                history.append(_record(len(history), generation, g, v))
+                if v < best_rmse:
+                    best_x, best_rmse = g, v
+            if progress:
+                print(
+                    f"[tune_pid {scenario}] generation {generation} evaluations {len(history)} "
+                    f"best {best_rmse:.3f} gen-best {min(values):.3f} sigma {es.sigma:.3f}",
+                    file=sys.stderr,
+                    flush=True,
+                )
+    finally:
+        if executor is not None:
+            executor.shutdown()
+    return TuningResult(
+        gains=PidGains.from_array(best_x),
+        best_rmse=best_rmse,
+        initial_rmse=initial_rmse,
+        history=history,
+        wall_s=time.perf_counter() - began,
+        evaluations=len(history),
+        episode_seeds=seeds,
+    )
+
+
+def _record(evaluation: int, generation: int, gains: np.ndarray, value: float) -> dict[str, float]:
+    kp, ki, kd = (float(g) for g in gains)
+    return {"evaluation": evaluation, "generation": generation, "kp": kp, "ki": ki, "kd": kd, "rmse": value}

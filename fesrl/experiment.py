@@ -1,0 +1,312 @@
+"""Experiments: wire a composed config to env, controller and logs, and run the tune / train / eval loops.
+
+Every command writes into its run directory: ``config.yaml`` (resolved), ``metrics.json``, one MCAP file per
+episode under ``episodes/``, controller files, and a tracking figure (PNG) per evaluation trajectory.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from omegaconf import DictConfig, OmegaConf
+from tqdm import tqdm
+
+from fesrl.config import ConfigError, check_common, check_pid, require_file, trajectory_from_csv
+from fesrl.control.base import Controller
+from fesrl.control.pid import PidConfig, PidController, PidFileError, PidGains
+from fesrl.control.rollout import EpisodeResult, run_episode
+from fesrl.envs.fes_env import FesEnv
+from fesrl.envs.scenarios import make_env
+from fesrl.eval.metrics import episode_metrics
+from fesrl.eval.plots import tracking_figure
+from fesrl.logging.mcap_log import EpisodeWriter
+
+
+def env_kwargs(cfg: DictConfig) -> dict[str, Any]:
+    """Keyword arguments of ``make_env`` from the scenario and stimulator groups."""
+    env = OmegaConf.to_container(cfg.scenario.env, resolve=True)
+    assert isinstance(env, dict)
+    if env.get("fatigue") == "none":
+        env["fatigue"] = None
+    env["max_intensity"] = float(cfg.stimulator.max_intensity)
+    env["max_slew_per_s"] = cfg.stimulator.max_slew_per_s
+    return env
+
+
+def build_env(cfg: DictConfig) -> FesEnv:
+    """The scenario's env; bad physiology values become a ``ConfigError``."""
+    try:
+        return make_env(cfg.scenario.name, **env_kwargs(cfg))
+    except (ValueError, TypeError) as error:
+        raise ConfigError(f"scenario {cfg.scenario.name}: {error}") from None
+
+
+# --- controllers -------------------------------------------------------------------------------------------------
+def pid_config(cfg: DictConfig) -> PidConfig:
+    return PidConfig.for_scenario(cfg.scenario.name, derivative_filter_s=float(cfg.controller.derivative_filter_s))
+
+
+def build_pid(cfg: DictConfig, gains: PidGains | None = None) -> PidController:
+    """The PID of ``cfg``: ``gains`` if given, else ``controller.gains`` (a file), else the shipped defaults."""
+    scenario = cfg.scenario.name
+    if gains is None:
+        path = require_file(cfg, "controller.gains")
+        if path is not None:
+            try:
+                return PidController.load(path, expected_scenario=scenario)
+            except PidFileError as error:
+                raise ConfigError(f"controller.gains={path}: {error}") from None
+        shipped = cfg.controller.default_gains[scenario]
+        gains = PidGains(float(shipped.kp), float(shipped.ki), float(shipped.kd))
+    return PidController(scenario, gains, dt_s=float(cfg.scenario.env.control_period_s), config=pid_config(cfg))
+
+
+def build_controller(cfg: DictConfig, env: FesEnv) -> Controller:
+    """The evaluation controller named by ``controller.name``."""
+    if cfg.controller.name == "pid":
+        return build_pid(cfg)
+    raise ConfigError(f"controller={cfg.controller.name!r} is not available yet; choose pid")
+
+
+# --- episodes and logs ---------------------------------------------------------------------------------------
+def run_metadata(cfg: DictConfig, **extra: str) -> dict[str, str]:
+    """MCAP metadata record of a run's episode."""
+    return {
+        "scenario": str(cfg.scenario.name),
+        "controller": str(cfg.controller.name),
+        "seed": str(cfg.seed),
+        "config": OmegaConf.to_yaml(cfg, resolve=True),
+        **extra,
+    }
+
+
+class StepLogger:
+    """Writes every step of an episode to its MCAP file (``run_episode``'s ``on_step`` hook)."""
+
+    def __init__(self, writer: EpisodeWriter, env: FesEnv) -> None:
+        self.writer = writer
+        self.measurement_names = env.plant.measurement_names
+        self.channel_names = env.channel_names
+        self.muscle_names = env.muscle_names
+
+    def __call__(self, reward: float, info: dict[str, Any]) -> None:
+        requested = np.asarray(info["stimulation_requested"], dtype=np.float64)
+        if requested.shape != (len(self.channel_names),):
+            requested = np.full(len(self.channel_names), np.nan)
+        self.writer.write_step(
+            info["time_s"],
+            measured=dict(zip(self.measurement_names, map(float, info["measured"]), strict=True)),
+            target=float(info["target"]),
+            requested=requested,
+            applied=info["stimulation_applied"],
+            channel_names=self.channel_names,
+            activation=info["activation"],
+            fitness=info["fitness"],
+            force_n=info["muscle_force_n"],
+            muscle_names=self.muscle_names,
+            reward_total=float(reward),
+            reward_terms=info["reward_terms"],
+        )
+
+
+def logged_episode(
+    env: FesEnv,
+    controller: Controller,
+    path: Path,
+    metadata: dict[str, str],
+    *,
+    seed: int | None = None,
+    options: dict[str, Any] | None = None,
+    explore: bool = False,
+) -> EpisodeResult:
+    """Run one episode and log every step to ``path`` (MCAP); the file is finished even if the episode fails."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with EpisodeWriter(path, metadata) as writer:
+        return run_episode(
+            env, controller, seed=seed, options=options, explore=explore, on_step=StepLogger(writer, env)
+        )
+
+
+def channel_fitness_percent(env: FesEnv, path: Path) -> np.ndarray:
+    """Mean % max force of each channel's muscles over the episode logged at ``path``, ``(T, C)``."""
+    from fesrl.logging.mcap_log import read_episode
+
+    episode = read_episode(path)
+    plant = env.plant
+    columns = []
+    for group in plant.channel_muscles:
+        idx = [episode.muscle_names.index(m) for m in group]
+        columns.append(100.0 * episode.fitness[:, idx].mean(axis=1))
+    return np.column_stack(columns)
+
+
+def write_json_atomic(path: Path, data: Any) -> None:
+    """Write JSON through a temporary file and ``os.replace``: a reader never sees half a file."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    with os.fdopen(fd, "w") as f:
+        json.dump(data, f, indent=2, sort_keys=True)
+        f.write("\n")
+    os.replace(tmp, path)
+
+
+# --- evaluation ----------------------------------------------------------------------------------------------
+def evaluation_trajectories(cfg: DictConfig) -> dict[str, Any]:
+    """``{name: trajectory option}``: the scenario's test trajectories, or the user's CSV (``task.trajectory``)."""
+    path = require_file(cfg, "task.trajectory")
+    if path is not None:
+        return {path.stem: trajectory_from_csv(path)}
+    return {name: name for name in cfg.scenario.test_trajectories}
+
+
+def evaluate(cfg: DictConfig, controller: Controller, run_dir: Path, env: FesEnv | None = None) -> dict[str, Any]:
+    """Run the evaluation trajectories; returns ``{trajectory: metrics}`` and writes MCAPs and figures."""
+    env = env or build_env(cfg)
+    results: dict[str, Any] = {}
+    for name, trajectory in evaluation_trajectories(cfg).items():
+        path = run_dir / "episodes" / f"eval_{name}.mcap"
+        started = time.perf_counter()
+        try:
+            episode = logged_episode(
+                env, controller, path, run_metadata(cfg, phase="eval", trajectory=name),
+                seed=int(cfg.seed), options={"trajectory": trajectory},
+            )  # fmt: skip
+        except ValueError as error:  # a user trajectory outside the scenario's range, for instance
+            raise ConfigError(f"task.trajectory: {error}") from None
+        metrics = episode_metrics(episode.measured, episode.target, episode.stimulation)
+        metrics["duration_s"] = float(episode.time_s[-1])
+        metrics["wall_s"] = time.perf_counter() - started
+        metrics["unit"] = env.task.unit
+        results[name] = metrics
+        tracking_figure(
+            run_dir / "figures" / f"eval_{name}.png",
+            title=f"{cfg.controller.name} on {cfg.scenario.name}/{name}: RMSE {metrics['rmse']:.2f} {env.task.unit}",
+            time_s=episode.time_s,
+            measured=episode.measured,
+            target=episode.target,
+            unit=env.task.unit,
+            stimulation=episode.stimulation,
+            channel_names=env.channel_names,
+            fitness_percent=channel_fitness_percent(env, path),
+        )
+        tv = metrics["stimulation_total_variation"]
+        print(
+            f"eval {name}: RMSE {metrics['rmse']:.2f} {env.task.unit}, max overshoot {metrics['max_overshoot']:.2f}, stimulation TV {tv:.2f}"
+        )
+    return results
+
+
+def results_table(results: dict[str, Any], controller: str, scenario: str) -> str:
+    """A plain-text table of evaluation metrics."""
+    lines = [
+        f"{'scenario':<12}{'controller':<12}{'trajectory':<18}{'RMSE':>9}{'max overshoot':>15}{'stim TV':>10}",
+    ]
+    for name, m in results.items():
+        lines.append(
+            f"{scenario:<12}{controller:<12}{name:<18}{m['rmse']:>6.2f} {m['unit']:<3}{m['max_overshoot']:>14.2f}"
+            f"{m['stimulation_total_variation']:>10.2f}"
+        )
+    return "\n".join(lines)
+
+
+# --- commands ------------------------------------------------------------------------------------------------
+def check(cfg: DictConfig) -> None:
+    """Every check that can run before anything is written."""
+    check_common(cfg)
+    if cfg.controller.name == "pid":
+        check_pid(cfg)
+    evaluation_trajectories(cfg)
+
+
+def command_eval(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
+    env = build_env(cfg)
+    controller = build_controller(cfg, env)
+    results = evaluate(cfg, controller, run_dir, env)
+    metrics = {"command": "eval", "scenario": cfg.scenario.name, "controller": cfg.controller.name,
+               "seed": int(cfg.seed), "eval": results}  # fmt: skip
+    write_json_atomic(run_dir / "metrics.json", metrics)
+    print(results_table(results, cfg.controller.name, cfg.scenario.name))
+    return metrics
+
+
+def command_tune(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
+    """CMA-ES over the PID gains; writes ``pid_gains.yaml`` and ``metrics.json``."""
+    from fesrl.control.tuning import tune_pid
+
+    if cfg.controller.name != "pid":
+        raise ConfigError(f"tune works on controller=pid, not controller={cfg.controller.name}")
+    tune = cfg.controller.tune
+    shipped = cfg.controller.default_gains[cfg.scenario.name]
+    kwargs = env_kwargs(cfg)
+    kwargs.pop("episode_s", None)
+    result = tune_pid(
+        cfg.scenario.name,
+        env_kwargs=kwargs,
+        budget_evaluations=int(tune.evaluations),
+        episodes_per_eval=int(tune.episodes_per_evaluation),
+        episode_s=float(tune.episode_s),
+        workers=int(tune.workers),
+        seed=int(cfg.seed),
+        progress=bool(cfg.progress),
+        initial_gains=PidGains(float(shipped.kp), float(shipped.ki), float(shipped.kd)),
+        sigma0=float(tune.sigma0),
+        log10_bounds=((float(tune.log10_gain_bounds.low),) * 3, (float(tune.log10_gain_bounds.high),) * 3),
+        config=pid_config(cfg),
+        output_dir=str(run_dir),
+    )
+    controller = build_pid(cfg, result.gains)
+    controller.save(run_dir / "pid_gains.yaml")
+    metrics = {
+        "command": "tune", "scenario": cfg.scenario.name, "controller": "pid", "seed": int(cfg.seed),
+        "tune": {"gains": {"kp": result.gains.kp, "ki": result.gains.ki, "kd": result.gains.kd},
+                 "best_rmse": result.best_rmse, "initial_rmse": result.initial_rmse, "wall_s": result.wall_s,
+                 "evaluations": result.evaluations, "history": result.history},
+    }  # fmt: skip
+    write_json_atomic(run_dir / "metrics.json", metrics)
+    gains = result.gains
+    print(f"tuned gains kp={gains.kp:.4g} ki={gains.ki:.4g} kd={gains.kd:.4g}: mean RMSE {result.best_rmse:.2f} "
+          f"(from {result.initial_rmse:.2f}) in {result.wall_s:.0f} s -> {run_dir / 'pid_gains.yaml'}")  # fmt: skip
+    return metrics
+
+
+def command_train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
+    if cfg.controller.name == "pid":
+        return command_tune(cfg, run_dir)
+    raise ConfigError(f"controller={cfg.controller.name!r} cannot be trained yet; choose pid")
+
+
+def command_run(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
+    """The main job: prepare the controller (tune or train), evaluate it, print the results table."""
+    started = time.perf_counter()
+    prepared = command_train(cfg, run_dir)
+    env = build_env(cfg)
+    if cfg.controller.name == "pid":
+        controller = PidController.load(run_dir / "pid_gains.yaml", expected_scenario=cfg.scenario.name)
+    else:
+        controller = build_controller(cfg, env)
+    results = evaluate(cfg, controller, run_dir, env)
+    metrics = {**prepared, "command": "run", "eval": results, "wall_s": time.perf_counter() - started}
+    write_json_atomic(run_dir / "metrics.json", metrics)
+    print(results_table(results, cfg.controller.name, cfg.scenario.name))
+    print(f"run finished in {metrics['wall_s']:.0f} s; outputs in {run_dir}")
+    return metrics
+
+
+COMMANDS = {"run": command_run, "train": command_train, "eval": command_eval, "tune": command_tune}
+
+
+def execute(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
+    """Run ``cfg.command`` in ``run_dir`` after writing the resolved config there."""
+    check(cfg)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
+    return COMMANDS[cfg.command](cfg, run_dir)
+
+
+_ = tqdm  # progress bars come from the loops that use them (tuning, training)

@@ -1,0 +1,111 @@
+"""The installed ``fesrl`` command, run for real on small configs; logs read back with the package's reader."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from fesrl.logging.mcap_log import read_episode
+
+FESRL = shutil.which("fesrl") or str(Path(sys.executable).with_name("fesrl"))
+
+
+def fesrl(*args: str, cwd: Path) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([FESRL, *args], cwd=cwd, capture_output=True, text=True, timeout=300)
+
+
+@pytest.fixture
+def short_csv(tmp_path: Path) -> Path:
+    path = tmp_path / "short.csv"
+    path.write_text("time_s,target\n0,40\n2,60\n4,60\n")
+    return path
+
+
+def test_eval_writes_config_metrics_mcap_and_figure(tmp_path: Path, short_csv: Path) -> None:
+    run_dir = tmp_path / "run"
+    result = fesrl("eval", "controller=pid", f"task.trajectory={short_csv}", f"hydra.run.dir={run_dir}", cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    assert "RMSE" in result.stdout
+    metrics = json.loads((run_dir / "metrics.json").read_text())
+    assert set(metrics["eval"]) == {"short"}
+    assert metrics["eval"]["short"]["rmse"] > 0
+    config = yaml.safe_load((run_dir / "config.yaml").read_text())
+    assert config["scenario"]["name"] == "vertical" and config["command"] == "eval"
+    episode = read_episode(run_dir / "episodes" / "eval_short.mcap")
+    assert episode.complete and len(episode.time_s) == 40
+    assert episode.metadata["scenario"] == "vertical" and episode.metadata["controller"] == "pid"
+    rmse = float(np.sqrt(np.mean((episode.measured["elbow_angle_deg"] - episode.target) ** 2)))
+    assert rmse == pytest.approx(metrics["eval"]["short"]["rmse"], rel=1e-5)
+    assert np.all(episode.applied >= 0) and np.all(episode.applied <= 1)
+    assert (run_dir / "figures" / "eval_short.png").stat().st_size > 10_000
+
+
+def test_tune_then_eval_with_the_tuned_gains_file(tmp_path: Path, short_csv: Path) -> None:
+    tune_dir = tmp_path / "tune"
+    result = fesrl(
+        "tune", "controller=pid", "controller.tune.evaluations=4", "controller.tune.episodes_per_evaluation=1",
+        "controller.tune.episode_s=5", "controller.tune.workers=1", "progress=false", f"hydra.run.dir={tune_dir}",
+        cwd=tmp_path,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    gains_file = tune_dir / "pid_gains.yaml"
+    assert gains_file.is_file()
+    assert json.loads((tune_dir / "metrics.json").read_text())["tune"]["evaluations"] >= 4
+    assert not (tmp_path / "outcmaes").exists()
+    eval_dir = tmp_path / "eval"
+    result = fesrl(
+        "eval", f"controller.gains={gains_file}", f"task.trajectory={short_csv}", f"hydra.run.dir={eval_dir}",
+        cwd=tmp_path,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    assert (eval_dir / "metrics.json").is_file()
+
+
+def test_multirun_sweeps_seeds(tmp_path: Path, short_csv: Path) -> None:
+    sweep = tmp_path / "sweep"
+    result = fesrl("eval", "-m", "seed=0,1", f"task.trajectory={short_csv}", f"hydra.sweep.dir={sweep}", cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    runs = sorted(p.parent for p in sweep.glob("*/metrics.json"))
+    assert len(runs) == 2
+    assert {json.loads((r / "metrics.json").read_text())["seed"] for r in runs} == {0, 1}
+
+
+def test_cfg_job_prints_the_config(tmp_path: Path) -> None:
+    result = fesrl("eval", "scenario=horizontal", "--cfg", "job", cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    assert "name: horizontal" in result.stdout
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["controller=nosuch"], "unknown controller option 'nosuch'; choose one of: pid"),
+        (["scenario=moon"], "unknown scenario option 'moon'; choose one of: cycling, horizontal, vertical"),
+        (["seed=abc"], "seed='abc' must be an integer"),
+        (["stimulator.max_intensity=1.5"], "stimulator.max_intensity=1.5 must be <= 1.0"),
+        (["controller.default_gains.vertical.kp=-0.1"], "controller.default_gains.vertical.kp=-0.1 must be >= 0.0"),
+        (["controller.tune.evaluations=0"], "controller.tune.evaluations=0 must be >= 1"),
+        (["controller.gains=missing.yaml"], "controller.gains=missing.yaml: no such file"),
+        (["task.trajectory=nofile.csv"], "task.trajectory=nofile.csv: no such file"),
+        (["scenario.env.fatigue=sleepy"], "scenario.env.fatigue='sleepy' is not one of"),
+    ],
+)
+def test_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path: Path, args: list[str], message: str) -> None:
+    result = fesrl("eval", *args, cwd=tmp_path)
+    assert result.returncode == 2, (result.stdout, result.stderr)
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0], result.stderr
+    assert "Traceback" not in result.stderr
+    assert list(tmp_path.iterdir()) == []  # nothing written, not even outputs/
+
+
+def test_unknown_command(tmp_path: Path) -> None:
+    result = fesrl("fly", cwd=tmp_path)
+    assert result.returncode == 2 and "unknown command 'fly'" in result.stderr

@@ -1,0 +1,51 @@
+"""CMA-ES tuning of the vertical PID on the real env, and a hand-set PID holding a constant target."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from fesrl.control.pid import PidController, PidGains
+from fesrl.control.rollout import rmse, run_episode
+from fesrl.control.tuning import tune_pid
+from fesrl.envs.scenarios import make_env
+
+POOR_START = PidGains(kp=1e-3, ki=1e-3, kd=1e-4)
+"""Gains far too low: the integrator needs most of a 10 s episode to lift the arm."""
+
+
+def tiny_tuning(workers: int):
+    return tune_pid(
+        "vertical",
+        budget_evaluations=8,  # the start + one generation of 7
+        episodes_per_eval=2,
+        episode_s=10.0,
+        workers=workers,
+        seed=1,
+        initial_gains=POOR_START,
+    )
+
+
+def test_tiny_cma_run_improves_on_a_poor_start_and_is_deterministic(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    first = tiny_tuning(workers=2)
+    assert first.evaluations == 8 and len(first.history) == 8
+    assert first.history[0]["rmse"] == first.initial_rmse
+    assert first.best_rmse < 0.6 * first.initial_rmse
+    assert first.best_rmse == min(h["rmse"] for h in first.history)
+    again = tiny_tuning(workers=1)  # same seed, other worker count: same episodes, same samples, same answer
+    assert again.gains == first.gains
+    assert again.best_rmse == first.best_rmse
+    assert list(tmp_path.iterdir()) == []  # cma wrote no outcmaes/ into the working directory
+
+
+def test_hand_set_pid_holds_a_constant_vertical_target():
+    env = make_env("vertical", fatigue="riener")
+    controller = PidController("vertical", PidGains(kp=0.01, ki=0.06, kd=0.0025), dt_s=env.unwrapped.dt)
+    result = run_episode(env, controller, options={"trajectory": np.array([[0.0, 60.0], [30.0, 60.0]])})
+    assert result.measured.shape == result.target.shape == (300,)
+    assert result.stimulation.shape == (300, 1)
+    settled = result.time_s > 10.0
+    assert rmse(result.measured[settled], result.target[settled]) < 1.0
+    assert abs(np.mean(result.measured[-20:]) - 60.0) < 0.5  # steady error of the last 2 s
+    assert result.rmse == pytest.approx(rmse(result.measured, result.target))
