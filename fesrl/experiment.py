@@ -195,10 +195,8 @@ def evaluate(cfg: DictConfig, controller: Controller, run_dir: Path, env: FesEnv
             channel_names=env.channel_names,
             fitness_percent=channel_fitness_percent(env, path),
         )
-        tv = metrics["stimulation_total_variation"]
-        print(
-            f"eval {name}: RMSE {metrics['rmse']:.2f} {env.task.unit}, max overshoot {metrics['max_overshoot']:.2f}, stimulation TV {tv:.2f}"
-        )
+        rmse, overshoot, tv = metrics["rmse"], metrics["max_overshoot"], metrics["stimulation_total_variation"]
+        print(f"eval {name}: RMSE {rmse:.2f} {env.task.unit}, max overshoot {overshoot:.2f}, stimulation TV {tv:.2f}")
     return results
 
 
