@@ -95,6 +95,13 @@ def check_pid(cfg: DictConfig) -> None:
         raise ConfigError(f"controller.tune.log10_gain_bounds: low={low} must be < high={high}")
 
 
+def check_sac(cfg: DictConfig) -> None:
+    """Checks of the SAC controllers' training settings (the agent's own config validates the rest)."""
+    require_number(cfg, "controller.train.episodes", low=1, integer=True)
+    require_number(cfg, "controller.train.checkpoint_every", low=1, integer=True)
+    require_file(cfg, "controller.checkpoint")
+
+
 def trajectory_from_csv(path: Path) -> Any:
     """Read a ``time_s,target`` CSV (header row optional) as an ``(N, 2)`` array; raises ``ConfigError``."""
     import numpy as np

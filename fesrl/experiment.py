@@ -17,7 +17,7 @@ import numpy as np
 from omegaconf import DictConfig, OmegaConf
 from tqdm import tqdm
 
-from fesrl.config import ConfigError, check_common, check_pid, require_file, trajectory_from_csv
+from fesrl.config import ConfigError, check_common, check_pid, check_sac, require_file, trajectory_from_csv
 from fesrl.control.base import Controller
 from fesrl.control.pid import PidConfig, PidController, PidFileError, PidGains
 from fesrl.control.rollout import EpisodeResult, run_episode
@@ -67,11 +67,41 @@ def build_pid(cfg: DictConfig, gains: PidGains | None = None) -> PidController:
     return PidController(scenario, gains, dt_s=float(cfg.scenario.env.control_period_s), config=pid_config(cfg))
 
 
+SAC_CONTROLLERS = ("sac_gru", "sac_mlp")
+
+
+def sac_config(cfg: DictConfig) -> Any:
+    """``SACGRUConfig`` from ``controller.agent`` and the run's seed; bad values become a ``ConfigError``."""
+    from fesrl.control.sac_gru import SACGRUConfig
+
+    agent = OmegaConf.to_container(cfg.controller.agent, resolve=True)
+    assert isinstance(agent, dict)
+    agent["hidden_sizes"] = tuple(agent["hidden_sizes"])
+    try:
+        return SACGRUConfig(**agent, seed=int(cfg.seed))
+    except (TypeError, ValueError) as error:
+        raise ConfigError(f"controller.agent: {error}") from None
+
+
+def load_sac(path: Path, env: FesEnv) -> Any:
+    """A trained agent from a checkpoint, checked against the env's task and channel count."""
+    from fesrl.control.sac_gru import CheckpointError, SACGRUAgent
+
+    try:
+        return SACGRUAgent.load(path, expected_task=env.task, expected_channels=len(env.channel_names))
+    except CheckpointError as error:
+        raise ConfigError(f"controller.checkpoint={path}: {str(error).splitlines()[0]}") from None
+
+
 def build_controller(cfg: DictConfig, env: FesEnv) -> Controller:
     """The evaluation controller named by ``controller.name``."""
     if cfg.controller.name == "pid":
         return build_pid(cfg)
-    raise ConfigError(f"controller={cfg.controller.name!r} is not available yet; choose pid")
+    if cfg.controller.name in SAC_CONTROLLERS:
+        path = require_file(cfg, "controller.checkpoint", optional=False)
+        assert path is not None
+        return load_sac(path, env)
+    raise ConfigError(f"controller={cfg.controller.name!r} is unknown; choose pid, sac_gru or sac_mlp")
 
 
 # --- episodes and logs ---------------------------------------------------------------------------------------
@@ -219,6 +249,13 @@ def check(cfg: DictConfig) -> None:
     check_common(cfg)
     if cfg.controller.name == "pid":
         check_pid(cfg)
+    elif cfg.controller.name in SAC_CONTROLLERS:
+        check_sac(cfg)
+        sac_config(cfg)
+        if cfg.command == "eval":
+            require_file(cfg, "controller.checkpoint", optional=False)
+    if cfg.resume is not None and not Path(str(cfg.resume), "checkpoints", "latest.pt").is_file():
+        raise ConfigError(f"resume={cfg.resume}: no checkpoints/latest.pt in that run directory")
     evaluation_trajectories(cfg)
 
 
@@ -273,10 +310,73 @@ def command_tune(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     return metrics
 
 
+def train_episode_seed(seed: int, episode: int) -> int:
+    """Seed of training episode ``episode``: a resumed run draws the same trajectories as an uninterrupted one."""
+    return seed * 1_000_003 + episode
+
+
 def command_train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
+    """Train SAC (``controller=sac_gru|sac_mlp``) or tune the PID (``controller=pid``).
+
+    SAC: every episode is logged to MCAP; checkpoints go to ``checkpoints/latest.pt`` atomically; with
+    ``resume=<run dir>`` training continues in that directory from its last checkpoint.
+    """
+    import torch
+
+    from fesrl.control.sac_gru import SACGRUAgent
+
     if cfg.controller.name == "pid":
         return command_tune(cfg, run_dir)
-    raise ConfigError(f"controller={cfg.controller.name!r} cannot be trained yet; choose pid")
+    torch.set_num_threads(1)
+    env = build_env(cfg)
+    history: list[dict[str, float]] = []
+    if cfg.resume is not None:
+        run_dir = Path(str(cfg.resume))
+        agent = load_sac(run_dir / "checkpoints" / "latest.pt", env)
+        history = json.loads((run_dir / "metrics.json").read_text()).get("train", {}).get("history", [])
+        history = history[: agent.episodes_done]
+    else:
+        agent = SACGRUAgent(env.task, len(env.channel_names), sac_config(cfg))
+    episodes, every = int(cfg.controller.train.episodes), int(cfg.controller.train.checkpoint_every)
+    started = time.perf_counter()
+    bar = tqdm(range(agent.episodes_done, episodes), desc="train", disable=not cfg.progress, leave=False)
+    for episode in bar:
+        episode_start = time.perf_counter()
+        result = logged_episode(
+            env, agent, run_dir / "episodes" / f"train_{episode:04d}.mcap",
+            run_metadata(cfg, phase="train", episode=str(episode)),
+            seed=train_episode_seed(int(cfg.seed), episode), explore=True,
+        )  # fmt: skip
+        losses = agent.learn()
+        row = {"episode": episode, "mean_abs_error": float(np.mean(np.abs(result.measured - result.target))),
+               "return": result.episode_return, "wall_s": time.perf_counter() - episode_start, **losses}  # fmt: skip
+        history.append(row)
+        tqdm.write(f"episode {episode}: mean |error| {row['mean_abs_error']:.2f} {env.task.unit}, "
+                   f"return {row['return']:.1f}, {row['wall_s']:.1f} s")  # fmt: skip
+        if (episode + 1) % every == 0 or episode + 1 == episodes:
+            agent.save(run_dir / "checkpoints" / "latest.pt")
+            write_training_log(run_dir, cfg, history)
+    metrics = write_training_log(run_dir, cfg, history)
+    metrics["train"]["wall_s"] = time.perf_counter() - started
+    write_json_atomic(run_dir / "metrics.json", metrics)
+    return metrics
+
+
+def write_training_log(run_dir: Path, cfg: DictConfig, history: list[dict[str, float]]) -> dict[str, Any]:
+    """Training curves to ``metrics.json``, ``training.csv`` and ``figures/training.png``."""
+    from fesrl.eval.plots import training_figure
+
+    metrics = {"command": "train", "scenario": cfg.scenario.name, "controller": cfg.controller.name,
+               "seed": int(cfg.seed), "train": {"history": history}}  # fmt: skip
+    write_json_atomic(run_dir / "metrics.json", metrics)
+    if history:
+        keys = sorted({k for row in history for k in row})
+        lines = [",".join(keys)] + [",".join(str(row.get(k, "")) for k in keys) for row in history]
+        (run_dir / "training.csv").write_text("\n".join(lines) + "\n")
+        training_figure(
+            run_dir / "figures" / "training.png", history, unit="deg" if cfg.scenario.name != "cycling" else "RPM"
+        )
+    return metrics
 
 
 def command_run(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
@@ -287,7 +387,7 @@ def command_run(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     if cfg.controller.name == "pid":
         controller = PidController.load(run_dir / "pid_gains.yaml", expected_scenario=cfg.scenario.name)
     else:
-        controller = build_controller(cfg, env)
+        controller = load_sac(run_dir / "checkpoints" / "latest.pt", env)
     results = evaluate(cfg, controller, run_dir, env)
     metrics = {**prepared, "command": "run", "eval": results, "wall_s": time.perf_counter() - started}
     write_json_atomic(run_dir / "metrics.json", metrics)

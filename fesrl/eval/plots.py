@@ -58,3 +58,19 @@ def tracking_figure(
     fig.savefig(path, dpi=100)
     plt.close(fig)
     return path
+
+
+def training_figure(path: Path, history: list[dict[str, float]], unit: str) -> Path:
+    """Write a PNG of the per-episode mean absolute tracking error and return against the episode."""
+    episodes = [row["episode"] for row in history]
+    fig, (ax_error, ax_return) = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
+    ax_error.plot(episodes, [row["mean_abs_error"] for row in history], marker=".")
+    ax_error.set_ylabel(f"mean |error| ({unit})")
+    ax_return.plot(episodes, [row["return"] for row in history], marker=".", color="tab:green")
+    ax_return.set_ylabel("return")
+    ax_return.set_xlabel("episode")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path

@@ -1,0 +1,24 @@
+# SAC with a GRU state representation and hindsight relabelling (Wannawas et al.).
+name: sac_gru
+checkpoint: null            # eval: a checkpoint written by `fesrl train` (checkpoints/latest.pt)
+train:
+  episodes: 20              # training episodes (quick profile; the paper trained 100-200)
+  checkpoint_every: 5       # episodes between checkpoints (always one at the end)
+agent:                      # fesrl.control.sac_gru.SACGRUConfig
+  hidden_sizes: [256, 256]
+  lr: 3.0e-4
+  alpha_lr: 3.0e-4
+  initial_alpha: 0.1
+  gamma: 0.99
+  tau: 0.005
+  batch_size: 256
+  updates_per_episode: 300
+  buffer_capacity_steps: 200000
+  gru_hidden: 20
+  gru_epochs: 5
+  gru_lr: 1.0e-3
+  gru_bptt_steps: 50
+  gru_batch_episodes: 16
+  her: true
+  use_gru: true
+  warmup_episodes: 2

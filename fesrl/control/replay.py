@@ -1,0 +1,212 @@
+"""Replay: raw episodes kept for good, flat transitions rebuilt from them at every learning phase.
+
+Wannawas et al. (Sec. "RL Training", learning phase): after the GRU is trained, the stored experience is fed to it
+to turn raw observations into representations; the converted tuples go into a *temporary* buffer, augmented with
+hindsight copies (Andrychowicz et al. 2017) whose target is the state actually reached. So the persistent buffer
+keeps raw episodes (:class:`EpisodeReplay`) and :func:`flatten_episodes` builds the temporary one.
+
+Hindsight copies relabel the whole episode with the target trajectory it actually achieved: the copy of step ``t``
+has ``target[t] := tracked(s[t+1])``, its reward recomputed with :func:`~fesrl.envs.tasks.reward_terms` (so only the
+stimulation cost is left), and ``next_target := tracked(s[t+2])``, the relabelled target of step ``t + 1``, so that
+the bootstrapped value belongs to the same relabelled trajectory; at the last step, where ``s[T+1]`` does not exist,
+the reached value is held (``next_target := tracked(s[T])``). This relies on the env's reward convention
+``r[t] = reward_terms(tracked(s[t+1]), target(s[t]), a[t])``: the step's reward compares the state reached with the
+target the agent was shown.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import NamedTuple
+
+import numpy as np
+import torch
+
+from fesrl.control.sac import SACBatch
+from fesrl.control.state_rep import ObservationScaler
+from fesrl.envs.tasks import TaskSpec, reward_terms
+
+
+class Episode(NamedTuple):
+    """One stored episode in physical units, as the agent saw it.
+
+    Attributes:
+        obs: observations ``s[0..T]``, ``[measured..., target]``, float32 ``(T + 1, obs_dim)``.
+        actions: applied normalised intensities ``a[0..T-1]`` in [0, 1], float32 ``(T, channels)``.
+        rewards: env rewards ``r[0..T-1]``, float32 ``(T,)``.
+        terminated: True where a step ended in a terminal state, bool ``(T,)``.
+    """
+
+    obs: np.ndarray
+    actions: np.ndarray
+    rewards: np.ndarray
+    terminated: np.ndarray
+
+    @property
+    def num_steps(self) -> int:
+        """Number of steps ``T``."""
+        return len(self.actions)
+
+
+class EpisodeReplay:
+    """Raw episodes, oldest dropped first once more than ``capacity_steps`` steps are stored.
+
+    Args:
+        capacity_steps: most control steps kept (the newest episode is always kept whole).
+    """
+
+    def __init__(self, capacity_steps: int) -> None:
+        if capacity_steps <= 0:
+            raise ValueError(f"capacity_steps must be > 0, got {capacity_steps}")
+        self.capacity_steps = capacity_steps
+        self.episodes: list[Episode] = []
+
+    @property
+    def num_steps(self) -> int:
+        """Control steps stored."""
+        return sum(e.num_steps for e in self.episodes)
+
+    def add(self, episode: Episode) -> None:
+        """Store ``episode`` (at least one step), then evict the oldest until within capacity."""
+        steps = episode.num_steps
+        if steps == 0 or len(episode.obs) != steps + 1 or len(episode.rewards) != steps:
+            raise ValueError(f"an episode needs T >= 1 actions, T rewards and T + 1 observations, got {steps} actions")
+        self.episodes.append(episode)
+        while len(self.episodes) > 1 and self.num_steps > self.capacity_steps:
+            self.episodes.pop(0)
+
+    def state_dict(self) -> dict[str, object]:
+        """Episodes as tensors (loadable with ``torch.load(weights_only=True)``)."""
+        return {
+            "capacity_steps": self.capacity_steps,
+            "episodes": [[torch.from_numpy(np.ascontiguousarray(x)) for x in e] for e in self.episodes],
+        }
+
+    def load_state_dict(self, state: dict[str, object]) -> None:
+        """Inverse of :meth:`state_dict`."""
+        self.capacity_steps = int(state["capacity_steps"])  # type: ignore[arg-type]
+        self.episodes = [Episode(*(t.numpy().copy() for t in e)) for e in state["episodes"]]  # type: ignore[union-attr]
+
+
+class FlatTransitions(NamedTuple):
+    """Temporary flat buffer: one row per (real or hindsight) transition; ``N`` rows.
+
+    Attributes:
+        reps: representation ``z[t]`` (GRU) or normalised measured state (MLP), float32 ``(N, rep_dim)``.
+        targets: target of step ``t``, physical unit, float32 ``(N,)``.
+        actions: applied normalised intensities, float32 ``(N, channels)``.
+        rewards: float32 ``(N,)``; hindsight rows recomputed with ``reward_terms``.
+        next_reps: ``z[t+1]``, float32 ``(N, rep_dim)``.
+        next_targets: target of step ``t + 1``, float32 ``(N,)``.
+        dones: 1.0 where the step was terminal, float32 ``(N,)``.
+        hindsight: True for relabelled copies, bool ``(N,)``.
+    """
+
+    reps: np.ndarray
+    targets: np.ndarray
+    actions: np.ndarray
+    rewards: np.ndarray
+    next_reps: np.ndarray
+    next_targets: np.ndarray
+    dones: np.ndarray
+    hindsight: np.ndarray
+
+
+def hindsight_targets(episode: Episode, spec: TaskSpec) -> tuple[np.ndarray, np.ndarray]:
+    """Relabelled ``target[t] = tracked(s[t+1])`` and ``next_target[t] = tracked(s[t+2])`` (last one held).
+
+    Returns:
+        Two float32 arrays of shape ``(T,)``.
+    """
+    reached = episode.obs[1:, spec.tracked_index].astype(np.float32)
+    return reached, np.append(reached[1:], reached[-1])
+
+
+def flatten_episodes(
+    episodes: Sequence[Episode],
+    reps: Sequence[np.ndarray],
+    spec: TaskSpec,
+    her: bool,
+) -> FlatTransitions:
+    """Real transitions of every episode, then (if ``her``) one hindsight copy of each.
+
+    Args:
+        episodes: stored episodes.
+        reps: per episode, the representation of every observation, ``(T_i + 1, rep_dim)``.
+        spec: the task (indices and the reward).
+        her: add hindsight copies.
+
+    Returns:
+        The flat transitions, real rows first.
+    """
+    parts: list[FlatTransitions] = []
+    for episode, rep in zip(episodes, reps, strict=True):
+        if len(rep) != len(episode.obs):
+            raise ValueError(f"{len(rep)} representations for {len(episode.obs)} observations")
+        target = episode.obs[:, spec.target_index].astype(np.float32)
+        parts.append(
+            FlatTransitions(
+                reps=rep[:-1],
+                targets=target[:-1],
+                actions=episode.actions,
+                rewards=episode.rewards.astype(np.float32),
+                next_reps=rep[1:],
+                next_targets=target[1:],
+                dones=episode.terminated.astype(np.float32),
+                hindsight=np.zeros(episode.num_steps, dtype=bool),
+            )
+        )
+    if her:
+        for episode, rep in zip(episodes, reps, strict=True):
+            reached, next_reached = hindsight_targets(episode, spec)
+            reward = reward_terms(episode.obs[1:, spec.tracked_index], reached, episode.actions, spec)["total"]
+            parts.append(
+                parts[0]._replace(
+                    reps=rep[:-1],
+                    targets=reached,
+                    actions=episode.actions,
+                    rewards=reward.astype(np.float32),
+                    next_reps=rep[1:],
+                    next_targets=next_reached,
+                    dones=episode.terminated.astype(np.float32),
+                    hindsight=np.ones(episode.num_steps, dtype=bool),
+                )
+            )
+    return FlatTransitions(*(np.concatenate(column) for column in zip(*parts, strict=True)))
+
+
+class FlatBuffer:
+    """The temporary buffer as tensors, sampled uniformly with replacement.
+
+    Args:
+        transitions: flat transitions.
+        scaler: normalises the targets; the network input is ``concat(rep, target_norm)``.
+    """
+
+    def __init__(self, transitions: FlatTransitions, scaler: ObservationScaler) -> None:
+        self.transitions = transitions
+        target, next_target = scaler.target_norm(transitions.targets), scaler.target_norm(transitions.next_targets)
+        self.obs = torch.from_numpy(np.concatenate([transitions.reps, target[:, None]], axis=1))
+        self.next_obs = torch.from_numpy(np.concatenate([transitions.next_reps, next_target[:, None]], axis=1))
+        self.actions = torch.from_numpy(np.ascontiguousarray(transitions.actions, dtype=np.float32))
+        self.rewards = torch.from_numpy(transitions.rewards)
+        self.dones = torch.from_numpy(transitions.dones)
+
+    def __len__(self) -> int:
+        return len(self.rewards)
+
+    def sample(self, batch_size: int, generator: torch.Generator | None = None) -> SACBatch:
+        """``batch_size`` rows drawn uniformly with replacement."""
+        index = torch.randint(len(self), (batch_size,), generator=generator)
+        return SACBatch(
+            self.obs[index], self.actions[index], self.rewards[index], self.next_obs[index], self.dones[index]
+        )
+
+
+Encoder = Callable[[Sequence[Episode]], list[np.ndarray]]
+"""Maps episodes to per-observation representations ``(T_i + 1, rep_dim)`` (the GRU, or plain normalisation)."""
+
+
+def build_flat_buffer(episodes: Sequence[Episode], encode: Encoder, scaler: ObservationScaler, her: bool) -> FlatBuffer:
+    """Re-encode ``episodes`` with ``encode`` and build the temporary buffer (with hindsight copies if ``her``)."""
+    return FlatBuffer(flatten_episodes(episodes, encode(episodes), scaler.spec, her), scaler)

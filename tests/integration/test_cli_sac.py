@@ -1,0 +1,78 @@
+"""``fesrl train``/``eval`` with the SAC controllers, for real on tiny configs."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+import torch
+
+from fesrl.logging.mcap_log import read_episode
+
+from .test_cli import fesrl
+
+TINY = [
+    "controller.train.checkpoint_every=1", "scenario.env.episode_s=4", "controller.agent.updates_per_episode=10",
+    "controller.agent.batch_size=32", "controller.agent.hidden_sizes=[32,32]", "progress=false",
+]  # fmt: skip
+
+
+def weights(run_dir: Path) -> dict[str, torch.Tensor]:
+    state = torch.load(run_dir / "checkpoints" / "latest.pt", weights_only=True)
+    flat: dict[str, torch.Tensor] = {}
+
+    def walk(prefix: str, node: object) -> None:
+        if isinstance(node, torch.Tensor):
+            flat[prefix] = node
+        elif isinstance(node, dict):
+            for key, value in node.items():
+                walk(f"{prefix}.{key}", value)
+
+    walk("nets", state["nets"])
+    walk("state_rep", state["state_rep"])
+    return flat
+
+
+@pytest.mark.parametrize("controller", ["sac_gru", "sac_mlp"])
+def test_train_logs_every_episode_and_checkpoints(tmp_path: Path, controller: str) -> None:
+    run = tmp_path / "run"
+    result = fesrl("train", f"controller={controller}", "controller.train.episodes=3", *TINY, f"hydra.run.dir={run}",
+                   cwd=tmp_path)  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    history = json.loads((run / "metrics.json").read_text())["train"]["history"]
+    assert [row["episode"] for row in history] == [0, 1, 2]
+    assert all(row["mean_abs_error"] > 0 for row in history)
+    assert len(read_episode(run / "episodes" / "train_0002.mcap").time_s) == 40
+    assert (run / "figures" / "training.png").is_file() and (run / "training.csv").is_file()
+
+
+def test_resume_reaches_the_same_weights_as_an_uninterrupted_run(tmp_path: Path) -> None:
+    whole, split = tmp_path / "whole", tmp_path / "split"
+    assert fesrl("train", "controller.train.episodes=3", "controller=sac_gru", *TINY, f"hydra.run.dir={whole}",
+                 cwd=tmp_path).returncode == 0  # fmt: skip
+    assert fesrl("train", "controller.train.episodes=2", "controller=sac_gru", *TINY, f"hydra.run.dir={split}",
+                 cwd=tmp_path).returncode == 0  # fmt: skip
+    result = fesrl("train", "controller.train.episodes=3", "controller=sac_gru", *TINY, f"resume={split}",
+                   f"hydra.run.dir={tmp_path / 'resumed'}", cwd=tmp_path)  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    a, b = weights(whole), weights(split)
+    assert a.keys() == b.keys() and len(a) > 10
+    assert all(torch.equal(a[k], b[k]) for k in a)
+
+
+def test_mismatched_or_broken_checkpoint_is_one_line_exit_2(tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    assert fesrl("train", "controller=sac_gru", "controller.train.episodes=1", *TINY, f"hydra.run.dir={run}",
+                 cwd=tmp_path).returncode == 0  # fmt: skip
+    checkpoint = run / "checkpoints" / "latest.pt"
+    result = fesrl("eval", "controller=sac_gru", f"controller.checkpoint={checkpoint}", "scenario=horizontal",
+                   cwd=tmp_path)  # fmt: skip
+    assert result.returncode == 2 and "expected 'horizontal'" in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1
+    broken = tmp_path / "broken.pt"
+    broken.write_bytes(b"not a checkpoint")
+    result = fesrl("eval", "controller=sac_gru", f"controller.checkpoint={broken}", cwd=tmp_path)
+    assert result.returncode == 2 and "cannot read checkpoint" in result.stderr and "Traceback" not in result.stderr
+    result = fesrl("eval", "controller=sac_gru", cwd=tmp_path)
+    assert result.returncode == 2 and "controller.checkpoint=None" in result.stderr
