@@ -13,6 +13,7 @@ Targets (issue 2, one core): arm >= 500x real time, cycling >= 50x, overhead <= 
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import os
 import statistics
@@ -45,10 +46,13 @@ def time_env(env: gym.Env, n_steps: int, rng: np.random.Generator) -> float:
     return elapsed + time.perf_counter() - start
 
 
-def time_mujoco(model: mujoco.MjModel, n_physics_steps: int, steps_per_call: int) -> float:
-    """Wall seconds for the same physics steps with bare ``mj_step`` (same call granularity as the env)."""
-    data = mujoco.MjData(model)
-    data.ctrl[:] = 0.1
+def time_mujoco(env: gym.Env, n_physics_steps: int, steps_per_call: int) -> float:
+    """Wall seconds for the same physics steps with bare ``mj_step`` (same call granularity as the env), from the
+    env's own reset state (a closed-chain model started off its constraints would cost more) and a constant drive."""
+    env.reset(seed=0)
+    plant = env.unwrapped.plant
+    model, data = plant.model, copy.copy(plant.data)
+    data.ctrl[:] = 0.05
     start = time.perf_counter()
     for _ in range(n_physics_steps // steps_per_call):
         mujoco.mj_step(model, data, nstep=steps_per_call)
@@ -66,7 +70,7 @@ def bench(scenario: str, sim_seconds: float, repeats: int) -> dict[str, float]:
     time_env(env, min(n_steps, 50), rng)  # warm up
     for _ in range(repeats):
         env_times.append(time_env(env, n_steps, rng))
-        mj_times.append(time_mujoco(model, n_steps * physics_per_step, physics_per_step))
+        mj_times.append(time_mujoco(env, n_steps * physics_per_step, physics_per_step))
     env_s, mj_s = statistics.median(env_times), statistics.median(mj_times)
     return {
         "realtime_factor": sim_seconds / env_s,

@@ -6,6 +6,8 @@ FES-evoked contractions are slower than voluntary ones; cocofest's Veltink-1992 
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 ACTIVATION_TIME_CONSTANT_S = 0.26
@@ -48,3 +50,12 @@ def mean_activation(
         return a0.copy()
     ratio = time_constant_s / dt_s * (1.0 - np.exp(-dt_s / time_constant_s))
     return target + (a0 - target) * ratio
+
+
+def advance_activation(
+    activation: np.ndarray, target: np.ndarray, dt_s: float, time_constant_s: float = ACTIVATION_TIME_CONSTANT_S
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(mean_activation, step_activation)`` over ``dt_s`` > 0 in one pass (the plants' hot path)."""
+    decay = math.exp(-dt_s / time_constant_s)
+    offset = activation - target
+    return target + offset * (time_constant_s / dt_s * (1.0 - decay)), target + offset * decay

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
-from fesrl.physiology.activation import ACTIVATION_TIME_CONSTANT_S, mean_activation, step_activation
+from fesrl.physiology.activation import ACTIVATION_TIME_CONSTANT_S, advance_activation
 from fesrl.physiology.fatigue import FatigueModel, RienerParams, ThreeCompartmentParams, make_fatigue
 from fesrl.physiology.recruitment import Recruitment, recruit_channels
 from fesrl.plants.base import Measurement
@@ -100,6 +100,7 @@ class FesMujocoPlant:
         self._activation = np.zeros(n_stim)
         self._mean_activation = np.zeros(n_stim)
         self._zeros, self._ones = np.zeros(model.nu), np.ones(model.nu)
+        self._timestep_s = float(model.opt.timestep)
         self.time_s = 0.0
 
     # --- subclass hooks -------------------------------------------------------------------------------------
@@ -128,24 +129,23 @@ class FesMujocoPlant:
         recruited = recruit_channels(stimulation, self._threshold, self._saturation, self._smooth)
         target = recruited[self._channel_of_muscle]
         tau = self.physiology.activation_time_constant_s
-        self._mean_activation = mean_activation(self._activation, target, dt_s, tau)
-        self._activation = step_activation(self._activation, target, dt_s, tau)
+        self._mean_activation, self._activation = advance_activation(self._activation, target, dt_s, tau)
         fitness = self.fatigue.fitness
-        self.fatigue.step(self._mean_activation, dt_s)
-        self.data.ctrl[:] = 0.0
+        new_fitness = self.fatigue.step(self._mean_activation, dt_s)
+        # Unstimulated muscles keep ctrl = 0 (zeroed at reset): only the stimulated ones are written.
         self.data.ctrl[self._stimulated_ids] = self._fraction * fitness * self._mean_activation
-        n_steps = max(1, round(dt_s / self.model.opt.timestep))
+        n_steps = max(1, round(dt_s / self._timestep_s))
         mujoco.mj_step(self.model, self.data, nstep=n_steps)
-        self.time_s += n_steps * self.model.opt.timestep
-        return self._measurement()
+        self.time_s += n_steps * self._timestep_s
+        return self._measurement(new_fitness)
 
     def close(self) -> None:
         return None
 
-    def _measurement(self) -> Measurement:
+    def _measurement(self, stimulated_fitness: np.ndarray | None = None) -> Measurement:
         activation, fitness = self._zeros.copy(), self._ones.copy()
         activation[self._stimulated_ids] = self._fraction * self._mean_activation
-        fitness[self._stimulated_ids] = self.fatigue.fitness
+        fitness[self._stimulated_ids] = self.fatigue.fitness if stimulated_fitness is None else stimulated_fitness
         return Measurement(
             time_s=self.time_s,
             values=self._measure_values(),

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from fesrl.physiology.activation import mean_activation, step_activation
+from fesrl.physiology.activation import advance_activation, mean_activation, step_activation
 from fesrl.physiology.fatigue import (
     RienerFatigue,
     RienerParams,
@@ -53,6 +53,9 @@ def test_activation_exact_step_and_mean() -> None:
     t = np.linspace(0.0, 0.1, 10001)
     trajectory = 0.9 + (0.2 - 0.9) * np.exp(-t / 0.26)
     assert mean_activation(np.array([0.2]), np.array([0.9]), 0.1)[0] == pytest.approx(np.mean(trajectory), rel=1e-4)
+    mean, end = advance_activation(np.array([0.2]), np.array([0.9]), 0.1, 0.26)
+    assert mean[0] == pytest.approx(mean_activation(np.array([0.2]), np.array([0.9]), 0.1)[0])
+    assert end[0] == pytest.approx(step_activation(np.array([0.2]), np.array([0.9]), 0.1)[0])
 
 
 def test_riener_closed_form_under_full_activation_and_at_rest() -> None:
