@@ -41,7 +41,7 @@ def test_tiny_cma_run_improves_on_a_poor_start_and_is_deterministic(tmp_path, mo
 
 def test_hand_set_pid_holds_a_constant_vertical_target():
     env = make_env("vertical", fatigue="riener")
-    controller = PidController("vertical", PidGains(kp=0.01, ki=0.06, kd=0.0025), dt_s=env.unwrapped.dt)
+    controller = PidController("vertical", PidGains(kp=0.003, ki=0.015, kd=0.001), dt_s=env.unwrapped.dt)
     result = run_episode(env, controller, options={"trajectory": np.array([[0.0, 60.0], [30.0, 60.0]])})
     assert result.measured.shape == result.target.shape == (300,)
     assert result.stimulation.shape == (300, 1)

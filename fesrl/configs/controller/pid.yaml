@@ -4,9 +4,11 @@
 name: pid
 gains: null                 # a pid_gains.yaml written by `fesrl tune`; null: the shipped default_gains below
 derivative_filter_s: 0.1    # low-pass on the measurement that the derivative acts on, s
-default_gains:              # PLACEHOLDER_GAINS
-  vertical: {kp: 0.01, ki: 0.05, kd: 0.002}
-  horizontal: {kp: 0.01, ki: 0.05, kd: 0.002}
+# Starting gains, hand-set (NOT yet CMA-ES tuned: shipping tuned gains is open work). The arm's hold a constant
+# 60 deg vertical target within 0.2 deg RMSE after 10 s (tests/integration/test_pid_tuning.py).
+default_gains:
+  vertical: {kp: 0.003, ki: 0.015, kd: 0.001}
+  horizontal: {kp: 0.003, ki: 0.015, kd: 0.001}
   cycling: {kp: 0.02, ki: 0.01, kd: 0.0}
 tune:
   evaluations: 40           # CMA-ES candidate evaluations (profile=paper: 300)
