@@ -82,7 +82,7 @@ def check_pid(cfg: DictConfig) -> None:
         for gain in ("kp", "ki", "kd"):
             require_number(cfg, f"controller.default_gains.{scenario}.{gain}", low=0.0)
     require_file(cfg, "controller.gains")
-    require_number(cfg, "controller.derivative_filter_s", low=0.0)
+    require_number(cfg, "controller.derivative_filter_s", low=0.0, optional=True)
     require_number(cfg, "controller.tune.evaluations", low=1, integer=True)
     require_number(cfg, "controller.tune.episodes_per_evaluation", low=1, integer=True)
     require_number(cfg, "controller.tune.episode_s", low=0.0, low_open=True)

@@ -49,7 +49,11 @@ def build_env(cfg: DictConfig) -> FesEnv:
 
 # --- controllers -------------------------------------------------------------------------------------------------
 def pid_config(cfg: DictConfig) -> PidConfig:
-    return PidConfig.for_scenario(cfg.scenario.name, derivative_filter_s=float(cfg.controller.derivative_filter_s))
+    """Fixed PID settings: the scenario's defaults, with ``controller.derivative_filter_s`` if set."""
+    filter_s = cfg.controller.derivative_filter_s
+    if filter_s is None:
+        return PidConfig.for_scenario(cfg.scenario.name)
+    return PidConfig.for_scenario(cfg.scenario.name, derivative_filter_s=float(filter_s))
 
 
 def build_pid(cfg: DictConfig, gains: PidGains | None = None) -> PidController:

@@ -43,6 +43,13 @@ CRANK_ANGLE_INDEX = 0
 """Index of the crank angle (deg) in the cycling observation (``fesrl.envs.tasks.cycling_task``)."""
 DEG_S_PER_RPM = 6.0
 
+DERIVATIVE_FILTER_S = {"vertical": 0.0, "horizontal": 0.0, "cycling": 0.1}
+"""Default time constant (s) of the low-pass before the derivative. Arm: none. The simulated angle is noise-free,
+and the filter's lag costs phase margin that the 10 Hz loop (0.26 s activation lag plus the held sample) lacks: with
+0.1 s, the best tuned vertical PID did worse on held-out random episodes (6.8 vs 6.2 deg RMSE). On hardware with a
+noisy angle sensor, set a filter and re-tune. Cycling: the cadence ripples within each crank turn (the legs push in
+turn); 0.1 s keeps an unfiltered derivative from amplifying the 20 Hz sample-to-sample jitter (tuned Kd is ~0)."""
+
 
 class PidFileError(ValueError):
     """A saved PID file that cannot be used (missing, broken, or for another scenario)."""
@@ -94,7 +101,7 @@ class PidConfig:
 
     output_min: float = 0.0
     output_max: float = 1.0
-    derivative_filter_s: float = 0.1
+    derivative_filter_s: float = 0.0
     bias: float = 0.0
 
     def __post_init__(self) -> None:
@@ -105,10 +112,12 @@ class PidConfig:
 
     @classmethod
     def for_scenario(cls, scenario: str, **overrides: float) -> PidConfig:
-        """The default config of ``scenario``: output range [-1, 1] for ``horizontal``, else [0, 1]."""
+        """The default config of ``scenario``: output range [-1, 1] for ``horizontal``, else [0, 1]; derivative
+        filter ``DERIVATIVE_FILTER_S[scenario]``."""
         _check_scenario(scenario)
         output_min = -1.0 if scenario == "horizontal" else 0.0
-        return replace(cls(output_min=output_min, output_max=1.0), **overrides)
+        default = cls(output_min=output_min, output_max=1.0, derivative_filter_s=DERIVATIVE_FILTER_S[scenario])
+        return replace(default, **overrides)
 
 
 @dataclass(frozen=True)
@@ -188,12 +197,17 @@ def _default_pattern() -> PatternFn:
 
 
 DEFAULT_GAINS: dict[str, PidGains] = {
-    "vertical": PidGains(kp=0.0078, ki=0.045, kd=0.0018),
-    "horizontal": PidGains(kp=0.0078, ki=0.045, kd=0.0018),
-    "cycling": PidGains(kp=0.105, ki=0.047, kd=0.0),
+    "vertical": PidGains(kp=0.01364, ki=0.09633, kd=0.002854),
+    "horizontal": PidGains(kp=0.00999, ki=0.07437, kd=0.002186),
+    "cycling": PidGains(kp=0.004511, ki=0.0464, kd=3.082e-05),
 }
-"""Starting gains per scenario. Arm: the measured vertical-elbow anchor (shared/reference/measured.md); cycling: de
-Sousa et al.'s Kp = 1.0 /(rad/s), Ki = 0.45 /rad converted to RPM (1 RPM = 0.1047 rad/s)."""
+"""Gains tuned by ``scripts/tune_pid_defaults.py`` (CMA-ES, 148 evaluations x 4 random episodes, half of them
+starting rested, fatigue on; arm 90 s episodes, cycling 60 s; seed 0). Caveat: the arm gains are tuned on mostly
+fatigued muscle and limit-cycle on a *rested* arm holding mid-range angles (vertical 50-80 deg, horizontal 60-80 deg);
+halving them (vertical 0.0068 / 0.048 / 0.0029) is stable there and better on both vertical test trajectories, at
++0.3 deg on random episodes. Starting points of the search were the measured vertical-elbow anchor (Kp 0.0078,
+Ki 0.045, Kd 0.0018; shared/reference/measured.md) for both arms and de Sousa et al.'s Kp = 1.0 /(rad/s),
+Ki = 0.45 /rad converted to RPM (0.105, 0.047, 0) for cycling: see ``fesrl.control.tuning.START_GAINS``."""
 
 
 class PidController:

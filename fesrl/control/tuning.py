@@ -17,14 +17,32 @@ import time
 import warnings
 from concurrent.futures import Executor, ProcessPoolExecutor
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
-from fesrl.control.pid import DEFAULT_GAINS, PidConfig, PidController, PidGains
+from fesrl.control.pid import PidConfig, PidController, PidGains
 
 FAILED_RMSE = 1e3
 """Fitness given to a candidate whose episode produced a non-finite error (never seen so far)."""
+
+START_GAINS: dict[str, PidGains] = {
+    "vertical": PidGains(kp=0.0078, ki=0.045, kd=0.0018),
+    "horizontal": PidGains(kp=0.0078, ki=0.045, kd=0.0018),
+    "cycling": PidGains(kp=0.105, ki=0.047, kd=0.0),
+}
+"""Default starting points of the search. Arm: the tuned vertical-elbow anchor of shared/reference/measured.md (a
+slightly different model). Cycling: de Sousa et al.'s (2016) Kp = 1.0 /(rad/s), Ki = 0.45 /rad, Kd = 0, in RPM
+(1 RPM = 0.1047 rad/s); a zero gain starts at its lower bound."""
+
+InitialState = Literal["random", "rested", "mixed"]
+INITIAL_STATES = ("random", "rested", "mixed")
+"""How training episodes start. The arm's random initial states begin partly fatigued (fitness down to 0.6) and
+fatigue within a minute, so ``random`` episodes rarely show the tuner the rested arm, whose plant gain is about 2-3x
+higher (vertical, rested: the steady angle moves 1.2 deg per 0.01 of intensity at 45 deg, 3.4 deg at 65 deg). The
+test trajectories start rested; ``mixed`` shows the tuner both. Even so the tuned arm gains limit-cycle on a rested
+arm holding 50-80 deg (RMSE up to ~11 deg over 30 s): the rested phase is too short a part of 90 s episodes to
+outweigh the gain the fatigued phase rewards."""
 
 LOG10_BOUNDS: dict[str, tuple[tuple[float, float, float], tuple[float, float, float]]] = {
     "vertical": ((-5.0, -5.0, -6.0), (0.0, 0.0, -1.0)),
@@ -48,6 +66,7 @@ class TuningResult:
         wall_s: wall-clock time of the search (s).
         evaluations: number of fitness evaluations made.
         episode_seeds: the fixed env seeds of the training episodes.
+        episode_rested: per training episode, whether it started rested.
     """
 
     gains: PidGains
@@ -57,6 +76,7 @@ class TuningResult:
     wall_s: float
     evaluations: int
     episode_seeds: tuple[int, ...]
+    episode_rested: tuple[bool, ...]
 
 
 # --- fitness, run in worker processes -----------------------------------------------------------------------------
@@ -68,21 +88,34 @@ def _env_key(scenario: str, env_kwargs: dict[str, Any]) -> tuple[str, tuple[tupl
 
 
 def episode_rmse(
-    scenario: str, env_kwargs: dict[str, Any], gains: tuple[float, float, float], config: PidConfig, seed: int
+    scenario: str,
+    env_kwargs: dict[str, Any],
+    gains: tuple[float, float, float],
+    config: PidConfig,
+    seed: int,
+    rested: bool = False,
 ) -> float:
     """RMSE (deg or RPM) of one random training episode of ``scenario`` seeded ``seed`` under a PID of ``gains``.
 
+    ``rested``: start the way the test trajectories do (rested muscles, the default initial state) instead of the
+    env's random initial state; the random trajectory is then drawn here from ``seed`` with the env's settings.
     The env is built once per process and kept (building the cycling model takes a while).
     """
     from fesrl.control.rollout import run_episode
     from fesrl.envs.scenarios import make_env
+    from fesrl.envs.trajectories import random_trajectory
 
     key = _env_key(scenario, env_kwargs)
     if key not in _WORKER_ENVS:
         _WORKER_ENVS[key] = make_env(scenario, **env_kwargs)
     env = _WORKER_ENVS[key]
+    options = None
+    if rested:
+        base = env.unwrapped
+        trajectory = random_trajectory(np.random.default_rng(seed), base.training_targets, base.episode_s)
+        options = {"trajectory": trajectory}
     controller = PidController(scenario, PidGains.from_array(gains), dt_s=env.unwrapped.dt, config=config)
-    value = run_episode(env, controller, seed=seed).rmse
+    value = run_episode(env, controller, seed=seed, options=options).rmse
     return value if math.isfinite(value) else FAILED_RMSE
 
 
@@ -93,9 +126,14 @@ def _fitness(
     config: PidConfig,
     candidates: list[np.ndarray],
     seeds: tuple[int, ...],
+    rested: tuple[bool, ...],
 ) -> list[float]:
     """Mean episode RMSE of each candidate (gains, not logs); episodes in the pool, or here if ``executor`` is None."""
-    jobs = [(scenario, env_kwargs, tuple(float(g) for g in c), config, s) for c in candidates for s in seeds]
+    jobs = [
+        (scenario, env_kwargs, tuple(float(g) for g in c), config, s, r)
+        for c in candidates
+        for s, r in zip(seeds, rested, strict=True)
+    ]
     if executor is None:
         values = [episode_rmse(*job) for job in jobs]
     else:
@@ -129,6 +167,7 @@ def tune_pid(
     popsize: int | None = None,
     log10_bounds: tuple[tuple[float, ...], tuple[float, ...]] | None = None,
     config: PidConfig | None = None,
+    initial_state: InitialState = "mixed",
     output_dir: str | None = None,
 ) -> TuningResult:
     """Tune the PID gains of ``scenario`` with CMA-ES in ``log10`` gain space.
@@ -144,28 +183,36 @@ def tune_pid(
         workers: worker processes for the episodes; 1 runs them in this process.
         seed: the one seed: fixes CMA-ES's samples and the training episodes.
         progress: print one line per generation to stderr.
-        initial_gains: starting point; ``None`` for ``DEFAULT_GAINS[scenario]``.
+        initial_gains: starting point; ``None`` for ``START_GAINS[scenario]``.
         sigma0: initial CMA-ES step size in decades of gain.
         popsize: CMA-ES population size; ``None`` for cma's default (7 for 3 gains).
         log10_bounds: ``(lower, upper)`` of ``log10([kp, ki, kd])``; ``None`` for ``LOG10_BOUNDS[scenario]``.
         config: fixed PID settings; ``None`` for ``PidConfig.for_scenario(scenario)``.
+        initial_state: how training episodes start: ``random`` (the env's random initial state and partly fatigued
+            muscles), ``rested`` (rested muscles, default state: how the test trajectories start) or ``mixed``
+            (alternating, random first). A fixed-gain PID meets both; see ``INITIAL_STATES``.
         output_dir: where cma may write its logs (``outcmaes`` files); ``None`` writes none.
 
     Returns:
         the best gains and the search's record.
     """
-    import cma  # after the worker-side helpers: the workers never need it
+    import cma  # here, not at the top: the workers never need it
 
+    if scenario not in START_GAINS:
+        raise ValueError(f"unknown scenario {scenario!r}; choose one of {', '.join(START_GAINS)}")
     if budget_evaluations < 2:
         raise ValueError(f"budget_evaluations must be >= 2 (the start and one candidate), got {budget_evaluations}")
     if episodes_per_eval < 1 or workers < 1:
         raise ValueError(f"episodes_per_eval and workers must be >= 1, got {episodes_per_eval} and {workers}")
     env_kwargs = {**(env_kwargs or {}), "episode_s": float(episode_s)}
     config = PidConfig.for_scenario(scenario) if config is None else config
-    start = DEFAULT_GAINS[scenario] if initial_gains is None else initial_gains
+    start = START_GAINS[scenario] if initial_gains is None else initial_gains
     lower, upper = np.asarray(LOG10_BOUNDS[scenario] if log10_bounds is None else log10_bounds, dtype=np.float64)
     x0 = np.clip(np.log10(np.maximum(start.as_array(), 10.0**lower)), lower, upper)
+    if initial_state not in INITIAL_STATES:
+        raise ValueError(f"unknown initial_state {initial_state!r}; choose one of {', '.join(INITIAL_STATES)}")
     seeds = _episode_seeds(seed, episodes_per_eval)
+    rested = tuple(initial_state == "rested" or (initial_state == "mixed" and k % 2 == 1) for k in range(len(seeds)))
     options: dict[str, Any] = {
         "bounds": [list(lower), list(upper)],
         "seed": _cma_seed(seed),
@@ -185,7 +232,7 @@ def tune_pid(
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # cma warns about a missing matplotlib and about bounds handling
             es = cma.CMAEvolutionStrategy(list(x0), sigma0, options)
-        initial_rmse = _fitness(executor, scenario, env_kwargs, config, [10.0**x0], seeds)[0]
+        initial_rmse = _fitness(executor, scenario, env_kwargs, config, [10.0**x0], seeds, rested)[0]
         history = [_record(0, 0, 10.0**x0, initial_rmse)]
         best_x, best_rmse = 10.0**x0, initial_rmse
         generation = 0
@@ -193,7 +240,7 @@ def tune_pid(
             generation += 1
             log_candidates = es.ask()
             gains = [10.0 ** np.asarray(x) for x in log_candidates]
-            values = _fitness(executor, scenario, env_kwargs, config, gains, seeds)
+            values = _fitness(executor, scenario, env_kwargs, config, gains, seeds, rested)
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 es.tell(log_candidates, values)
@@ -219,6 +266,7 @@ def tune_pid(
         wall_s=time.perf_counter() - began,
         evaluations=len(history),
         episode_seeds=seeds,
+        episode_rested=rested,
     )
 
 

@@ -30,6 +30,7 @@ def test_tiny_cma_run_improves_on_a_poor_start_and_is_deterministic(tmp_path, mo
     monkeypatch.chdir(tmp_path)
     first = tiny_tuning(workers=2)
     assert first.evaluations == 8 and len(first.history) == 8
+    assert first.episode_rested == (False, True)  # "mixed": one random start, one rested start
     assert first.history[0]["rmse"] == first.initial_rmse
     assert first.best_rmse < 0.6 * first.initial_rmse
     assert first.best_rmse == min(h["rmse"] for h in first.history)
@@ -49,3 +50,17 @@ def test_hand_set_pid_holds_a_constant_vertical_target():
     assert rmse(result.measured[settled], result.target[settled]) < 1.0
     assert abs(np.mean(result.measured[-20:]) - 60.0) < 0.5  # steady error of the last 2 s
     assert result.rmse == pytest.approx(rmse(result.measured, result.target))
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"scenario": "rowing"}, "unknown scenario"),
+        ({"budget_evaluations": 1}, "budget_evaluations"),
+        ({"workers": 0}, "workers"),
+        ({"initial_state": "tired"}, "initial_state"),
+    ],
+)
+def test_tune_pid_rejects_bad_arguments(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        tune_pid(**{"scenario": "vertical", **kwargs})

@@ -3,7 +3,7 @@
 # cycling: PID on cadence error (RPM) times the crank-angle muscle-selection pattern (de Sousa et al. 2016).
 name: pid
 gains: null                 # a pid_gains.yaml written by `fesrl tune`; null: the shipped default_gains below
-derivative_filter_s: 0.1    # low-pass on the measurement that the derivative acts on, s
+derivative_filter_s: null   # low-pass (s) on the measurement the derivative acts on; null: scenario default (arm 0, cycling 0.1)
 # Starting gains, hand-set (NOT yet CMA-ES tuned: shipping tuned gains is open work). The arm's hold a constant
 # 60 deg vertical target within 0.2 deg RMSE after 10 s (tests/integration/test_pid_tuning.py).
 default_gains:
