@@ -81,6 +81,7 @@ def make_env(
     riener_t_fat_s: float = RienerParams.t_fat_s,
     riener_t_rec_s: float = RienerParams.t_rec_s,
     random_initial_fitness: float = 0.6,
+    fatigue_drive: str = "muscle",
     max_intensity: float | tuple[float, ...] = 1.0,
     max_slew_per_s: float | None = None,
     error_scale: float = 2.0,
@@ -101,6 +102,8 @@ def make_env(
         riener_t_fat_s: Riener fatigue time constant in s.
         riener_t_rec_s: Riener recovery time constant in s.
         random_initial_fitness: lowest fitness of a random training episode's initial state (1 = rested).
+        fatigue_drive: ``"muscle"`` (whole-muscle activation drives fatigue, as in the paper) or ``"pool"``
+            (the recruited pool's activation: much faster fatigue).
         max_intensity: safety-gate ceiling, normalised, per channel or for all.
         max_slew_per_s: safety-gate slew limit in intensity per s, or ``None``.
         error_scale: tracking error (deg or RPM) that costs one reward unit.
@@ -122,6 +125,7 @@ def make_env(
         recruitment=recruitment,
         recruitable_fraction=defaults.recruitable_fraction if recruitable_fraction is None else recruitable_fraction,
         random_initial_fitness=random_initial_fitness,
+        fatigue_drive=fatigue_drive,
     )
     task: TaskSpec
     if scenario == "cycling":

@@ -33,6 +33,11 @@ class PhysiologyConfig:
         recruitable_fraction: fraction of each stimulated muscle's maximal force that full recruitment reaches
             (one value for all, or one per muscle of ``stimulated_muscles``).
         random_initial_fitness: lowest fitness drawn for a randomised initial state (1 = always rested).
+        fatigue_drive: what activation drives fatigue. ``"muscle"`` (default): the whole muscle's activation,
+            ``recruitable_fraction * A``, as in the paper, whose OpenSim muscles fatigued on their own activation
+            (Wannawas et al. 2021, ref. [6] of the paper). ``"pool"``: the recruited pool's activation ``A``, as if
+            the recruited fibres fatigued alone at Riener's full-activation rates; on the arm this exhausts the
+            biceps within about two minutes of mid-range holding (fitness 0.22 after 150 s of the ``ramp`` test).
     """
 
     fatigue: str | None = "riener"
@@ -42,8 +47,11 @@ class PhysiologyConfig:
     recruitment: Recruitment | tuple[Recruitment, ...] = field(default_factory=Recruitment)
     recruitable_fraction: float | tuple[float, ...] = 1.0
     random_initial_fitness: float = 0.6
+    fatigue_drive: str = "muscle"
 
     def __post_init__(self) -> None:
+        if self.fatigue_drive not in ("muscle", "pool"):
+            raise ValueError(f"fatigue_drive must be 'muscle' or 'pool', got {self.fatigue_drive!r}")
         if self.activation_time_constant_s <= 0:
             raise ValueError(f"activation_time_constant_s must be > 0, got {self.activation_time_constant_s}")
         if not 0.0 <= self.random_initial_fitness <= 1.0:
@@ -101,6 +109,7 @@ class FesMujocoPlant:
         self._mean_activation = np.zeros(n_stim)
         self._zeros, self._ones = np.zeros(model.nu), np.ones(model.nu)
         self._timestep_s = float(model.opt.timestep)
+        self._fatigue_scale = self._fraction if physiology.fatigue_drive == "muscle" else np.ones(n_stim)
         self.time_s = 0.0
 
     # --- subclass hooks -------------------------------------------------------------------------------------
@@ -131,7 +140,7 @@ class FesMujocoPlant:
         tau = self.physiology.activation_time_constant_s
         self._mean_activation, self._activation = advance_activation(self._activation, target, dt_s, tau)
         fitness = self.fatigue.fitness
-        new_fitness = self.fatigue.step(self._mean_activation, dt_s)
+        new_fitness = self.fatigue.step(self._fatigue_scale * self._mean_activation, dt_s)
         # Unstimulated muscles keep ctrl = 0 (zeroed at reset): only the stimulated ones are written.
         self.data.ctrl[self._stimulated_ids] = self._fraction * fitness * self._mean_activation
         n_steps = max(1, round(dt_s / self._timestep_s))

@@ -42,14 +42,26 @@ def test_vertical_zero_stimulation_hangs_at_rest() -> None:
 def test_vertical_fatigue_sags_the_angle_and_rest_recovers_fitness() -> None:
     env = gym.make("fesrl/ArmVertical-v0", fatigue="riener", episode_s=200.0)
     env.reset(seed=0, options={"trajectory": [[0.0, 70.0], [200.0, 70.0]]})
-    early, info_early = hold(env, [0.6], 5.0)
-    late, info_late = hold(env, [0.6], 60.0)
+    # Whole-muscle activation drives fatigue (the default): 60 s at intensity 0.5 costs ~8% of the biceps' force
+    # (measured 0.99 -> 0.92) and the elbow sags ~5 deg; 60 s of rest gives back ~6% (to 0.97).
+    early, info_early = hold(env, [0.5], 5.0)
+    late, info_late = hold(env, [0.5], 60.0)
     biceps = [env.unwrapped.muscle_names.index(m) for m in ("BIClong", "BICshort", "BRA")]
-    assert np.all(info_late["fitness"][biceps] < info_early["fitness"][biceps] - 0.2)
-    assert late[0] < early[0] - 10.0, (early[0], late[0])
+    assert np.all(info_late["fitness"][biceps] < info_early["fitness"][biceps] - 0.05)
+    assert late[0] < early[0] - 3.0, (early[0], late[0])
     tired = info_late["fitness"][biceps]
     _, rested = hold(env, [0.0], 60.0)
-    assert np.all(rested["fitness"][biceps] > tired + 0.2)
+    assert np.all(rested["fitness"][biceps] > tired + 0.04)
+
+
+def test_pool_fatigue_drive_fatigues_much_faster() -> None:
+    fitness = {}
+    for drive in ("muscle", "pool"):
+        env = gym.make("fesrl/ArmVertical-v0", fatigue="riener", fatigue_drive=drive)
+        env.reset(seed=0, options={"trajectory": [[0.0, 70.0], [90.0, 70.0]]})
+        _, info = hold(env, [0.5], 60.0)
+        fitness[drive] = info["fitness"][env.unwrapped.muscle_names.index("BIClong")]
+    assert fitness["pool"] < fitness["muscle"] - 0.2, fitness
 
 
 def test_vertical_3cc_fatigue_also_declines() -> None:
