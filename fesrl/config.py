@@ -88,6 +88,9 @@ def check_pid(cfg: DictConfig) -> None:
     require_number(cfg, "controller.tune.episode_s", low=0.0, low_open=True)
     require_number(cfg, "controller.tune.sigma0", low=0.0, low_open=True)
     require_number(cfg, "controller.tune.workers", low=1, integer=True)
+    if _get(cfg, "controller.tune.start_gains") is not None:
+        for gain in ("kp", "ki", "kd"):
+            require_number(cfg, f"controller.tune.start_gains.{gain}", low=0.0, low_open=True)
     low, high = _get(cfg, "controller.tune.log10_gain_bounds.low"), _get(cfg, "controller.tune.log10_gain_bounds.high")
     for key in ("low", "high"):
         require_number(cfg, f"controller.tune.log10_gain_bounds.{key}", low=-12.0, high=6.0)

@@ -281,7 +281,7 @@ def command_tune(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     if cfg.controller.name != "pid":
         raise ConfigError(f"tune works on controller=pid, not controller={cfg.controller.name}")
     tune = cfg.controller.tune
-    shipped = cfg.controller.default_gains[cfg.scenario.name]
+    start = tune.start_gains  # null: tuning.START_GAINS, independent of the shipped gains (reproducible)
     kwargs = env_kwargs(cfg)
     kwargs.pop("episode_s", None)
     result = tune_pid(
@@ -293,7 +293,7 @@ def command_tune(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
         workers=int(tune.workers),
         seed=int(cfg.seed),
         progress=bool(cfg.progress),
-        initial_gains=PidGains(float(shipped.kp), float(shipped.ki), float(shipped.kd)),
+        initial_gains=None if start is None else PidGains(float(start.kp), float(start.ki), float(start.kd)),
         sigma0=float(tune.sigma0),
         log10_bounds=((float(tune.log10_gain_bounds.low),) * 3, (float(tune.log10_gain_bounds.high),) * 3),
         config=pid_config(cfg),

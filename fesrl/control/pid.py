@@ -197,17 +197,14 @@ def _default_pattern() -> PatternFn:
 
 
 DEFAULT_GAINS: dict[str, PidGains] = {
-    "vertical": PidGains(kp=0.01364, ki=0.09633, kd=0.002854),
-    "horizontal": PidGains(kp=0.00999, ki=0.07437, kd=0.002186),
-    "cycling": PidGains(kp=0.004511, ki=0.0464, kd=3.082e-05),
+    "vertical": PidGains(kp=0.01005, ki=0.04437, kd=0.0009873),
+    "horizontal": PidGains(kp=0.006622, ki=0.0789, kd=0.002614),
+    "cycling": PidGains(kp=0.005086, ki=0.04038, kd=7.268e-06),
 }
-"""Gains tuned by ``scripts/tune_pid_defaults.py`` (CMA-ES, 148 evaluations x 4 random episodes, half of them
-starting rested, fatigue on; arm 90 s episodes, cycling 60 s; seed 0). Caveat: the arm gains are tuned on mostly
-fatigued muscle and limit-cycle on a *rested* arm holding mid-range angles (vertical 50-80 deg, horizontal 60-80 deg);
-halving them (vertical 0.0068 / 0.048 / 0.0029) is stable there and better on both vertical test trajectories, at
-+0.3 deg on random episodes. Starting points of the search were the measured vertical-elbow anchor (Kp 0.0078,
-Ki 0.045, Kd 0.0018; shared/reference/measured.md) for both arms and de Sousa et al.'s Kp = 1.0 /(rad/s),
-Ki = 0.45 /rad converted to RPM (0.105, 0.047, 0) for cycling: see ``fesrl.control.tuning.START_GAINS``."""
+"""Gains tuned by ``fesrl run scenario=<name>`` (CMA-ES, 148 evaluations x 4 random 90 s episodes, half of them
+starting rested, fatigue on; seed 0, from ``fesrl.control.tuning.START_GAINS``); the same values ship in
+``configs/controller/pid.yaml``. Caveat: the vertical gains limit-cycle (+-8 deg) on a *rested* arm holding 70 deg,
+where the plant gain is 2-3x its fatigued value."""
 
 
 class PidController:

@@ -80,7 +80,8 @@ class RienerFatigue:
         self._fitness[:] = 1.0 if fitness is None else np.clip(fitness, 0.0, 1.0)
 
     def step(self, activation: np.ndarray, dt_s: float) -> np.ndarray:
-        self._fitness = np.minimum(np.maximum(riener_step(self._fitness, activation, dt_s, self.params), 0.0), 1.0)
+        # The exact step is a convex combination of the fitness and mu_inf in [mu_min, 1]: it stays in [0, 1].
+        self._fitness = riener_step(self._fitness, activation, dt_s, self.params)
         return self.fitness
 
 

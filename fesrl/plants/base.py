@@ -8,7 +8,7 @@ from typing import Protocol
 import numpy as np
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class Measurement:
     """What a plant reports after a control period.
 

@@ -1,0 +1,96 @@
+"""Benchmark SAC learning: episodes and wall seconds to reach the error targets, SAC updates per second, and the
+learning phase's share of wall time, per scenario and seed.
+
+    python scripts/bench_learning.py --scenarios vertical --seeds 0 [--episodes 100] [--out bench_learning.json]
+    python scripts/bench_learning.py --smoke        # a few tiny episodes: checks the pipeline, not the targets
+
+Each run is ``fesrl train`` (the same code path, composed config) into ``--runs-dir``. "Reached" means the mean
+episodic tracking error (mean |error| of a training episode, rolling mean over ``--window`` episodes) first at or
+below the target: 5 deg for the arm, 10 RPM for cycling (issue 4).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+from hydra import compose, initialize_config_module
+
+from fesrl.experiment import execute
+
+TARGET_ERROR = {"vertical": 5.0, "horizontal": 5.0, "cycling": 10.0}
+SMOKE_OVERRIDES = [
+    "controller.train.episodes=3", "scenario.env.episode_s=5", "controller.agent.updates_per_episode=20",
+    "controller.agent.batch_size=32", "controller.agent.hidden_sizes=[32,32]",
+]  # fmt: skip
+
+
+def first_reached(errors: list[float], target: float, window: int) -> int | None:
+    """Index of the first episode whose rolling-mean error (over ``window`` episodes) is <= ``target``."""
+    for i in range(len(errors)):
+        if np.mean(errors[max(0, i - window + 1) : i + 1]) <= target and i + 1 >= min(window, len(errors)):
+            return i
+    return None
+
+
+def bench(scenario: str, seed: int, overrides: list[str], runs_dir: Path, window: int) -> dict[str, float | None]:
+    run_dir = runs_dir / f"{scenario}_seed{seed}"
+    with initialize_config_module(config_module="fesrl.configs", version_base="1.3"):
+        cfg = compose("config", [f"scenario={scenario}", f"seed={seed}", "controller=sac_gru", "command=train",
+                                 "progress=false", *overrides])  # fmt: skip
+    started = time.perf_counter()
+    metrics = execute(cfg, run_dir)
+    wall = time.perf_counter() - started
+    history = metrics["train"]["history"]
+    errors = [row["mean_abs_error"] for row in history]
+    reached = first_reached(errors, TARGET_ERROR[scenario], window)
+    elapsed = np.cumsum([row["wall_s"] for row in history])
+    learn_s = sum(row.get("perf/learn_s", 0.0) for row in history)
+    rates = [row["perf/sac_updates_per_s"] for row in history if "perf/sac_updates_per_s" in row]
+    return {
+        "episodes": len(history),
+        "final_error": float(np.mean(errors[-window:])),
+        "target_error": TARGET_ERROR[scenario],
+        "episodes_to_target": None if reached is None else reached + 1,
+        "wall_s_to_target": None if reached is None else float(elapsed[reached]),
+        "wall_s": wall,
+        "sac_updates_per_s": float(np.median(rates)) if rates else None,
+        "learning_share": learn_s / wall,
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--scenarios", nargs="+", default=["vertical"])
+    parser.add_argument("--seeds", nargs="+", type=int, default=[0])
+    parser.add_argument("--episodes", type=int, default=100)
+    parser.add_argument("--window", type=int, default=5)
+    parser.add_argument("--smoke", action="store_true", help="tiny config: checks the pipeline only")
+    parser.add_argument("--runs-dir", type=Path, default=Path("outputs/bench_learning"))
+    parser.add_argument("--out", type=Path, default=Path("bench_learning.json"))
+    parser.add_argument("overrides", nargs="*", help="extra Hydra overrides, e.g. controller.agent.lr=1e-3")
+    args = parser.parse_args()
+    overrides = SMOKE_OVERRIDES if args.smoke else [f"controller.train.episodes={args.episodes}"]
+    overrides = [*overrides, *args.overrides]
+    results = {
+        scenario: {str(seed): bench(scenario, seed, overrides, args.runs_dir, args.window) for seed in args.seeds}
+        for scenario in args.scenarios
+    }
+    print(f"{'scenario':<11}{'seed':>5}{'episodes':>9}{'final err':>10}{'target':>7}{'ep to tgt':>10}"
+          f"{'s to tgt':>9}{'upd/s':>7}{'learn %':>8}")  # fmt: skip
+    for scenario, seeds in results.items():
+        for seed, r in seeds.items():
+            to_ep = "-" if r["episodes_to_target"] is None else str(r["episodes_to_target"])
+            to_s = "-" if r["wall_s_to_target"] is None else f"{r['wall_s_to_target']:.0f}"
+            rate = "-" if r["sac_updates_per_s"] is None else f"{r['sac_updates_per_s']:.0f}"
+            print(f"{scenario:<11}{seed:>5}{r['episodes']:>9}{r['final_error']:>10.2f}{r['target_error']:>7.1f}"
+                  f"{to_ep:>10}{to_s:>9}{rate:>7}{100 * r['learning_share']:>7.0f}%")  # fmt: skip
+    args.out.write_text(json.dumps({"overrides": overrides, "results": results}, indent=2) + "\n")
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
