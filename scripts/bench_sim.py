@@ -1,10 +1,12 @@
 """Benchmark the simulated scenarios: real-time factor of ``env.step`` and its cost against bare ``mj_step``.
 
-For each scenario, in one run and interleaved (so machine noise hits both alike): ``env.step`` with random actions
-for ``--sim-seconds`` of simulated time, then ``mujoco.mj_step`` on the same model for the same number of physics
-steps. Each is repeated ``--repeats`` times and the median kept. Pinned to one core.
+For each scenario, in one run and finely interleaved (this machine is shared and its speed drifts by 2x within
+seconds): ``--repeats`` pairs of (``env.step`` with random actions for ``--sim-seconds`` of simulated time, then
+``mujoco.mj_step`` on the same model for the same physics steps). The real-time factor is the median over pairs;
+the overhead is the median of the per-pair ratios, so a slow spell hits both halves of a pair alike. Pinned to one
+core.
 
-    python scripts/bench_sim.py [--sim-seconds 60] [--repeats 3] [--out bench_sim.json]
+    python scripts/bench_sim.py [--sim-seconds 5] [--repeats 15] [--out bench_sim.json]
 
 Writes ``{"<scenario>": {"realtime_factor": x, "overhead_vs_mujoco": y, ...}}``.
 Targets (issue 2, one core): arm >= 500x real time, cycling >= 50x, overhead <= 1.3.
@@ -31,50 +33,59 @@ TARGET_REALTIME = {"vertical": 500.0, "horizontal": 500.0, "cycling": 50.0}
 TARGET_OVERHEAD = 1.3
 
 
-def time_env(env: gym.Env, n_steps: int, rng: np.random.Generator) -> float:
-    """Wall seconds for ``n_steps`` env steps with random actions (resets excluded)."""
+def random_actions(env: gym.Env, n_steps: int, rng: np.random.Generator) -> np.ndarray:
+    """``n_steps`` uniform random actions, float32."""
+    return rng.uniform(0.0, 1.0, size=(n_steps, *env.action_space.shape)).astype(np.float32)
+
+
+def record_controls(env: gym.Env, actions: np.ndarray) -> np.ndarray:
+    """The muscle controls the env sends to MuJoCo for ``actions`` from ``reset(seed=0)`` (untimed pass)."""
     env.reset(seed=0)
-    actions = rng.uniform(0.0, 1.0, size=(n_steps, *env.action_space.shape)).astype(np.float32)
-    elapsed = 0.0
+    controls = []
+    for action in actions:
+        env.step(action)
+        controls.append(env.unwrapped.plant.data.ctrl.copy())
+    return np.asarray(controls)
+
+
+def time_env(env: gym.Env, actions: np.ndarray) -> float:
+    """Wall seconds for one env step per action from ``reset(seed=0)`` (the reset is not timed)."""
+    env.reset(seed=0)
     start = time.perf_counter()
     for action in actions:
-        _, _, terminated, truncated, _ = env.step(action)
-        if terminated or truncated:
-            elapsed += time.perf_counter() - start
-            env.reset()
-            start = time.perf_counter()
-    return elapsed + time.perf_counter() - start
+        env.step(action)
+    return time.perf_counter() - start
 
 
-def time_mujoco(env: gym.Env, n_physics_steps: int, steps_per_call: int) -> float:
-    """Wall seconds for the same physics steps with bare ``mj_step`` (same call granularity as the env), from the
-    env's own reset state (a closed-chain model started off its constraints would cost more) and a constant drive."""
+def time_mujoco(env: gym.Env, controls: np.ndarray, steps_per_call: int) -> float:
+    """Wall seconds for the same physics with bare ``mj_step``: same reset state, same controls, same call
+    granularity, so both do the same MuJoCo work (joint limits and constraints active at the same moments)."""
     env.reset(seed=0)
     plant = env.unwrapped.plant
     model, data = plant.model, copy.copy(plant.data)
-    data.ctrl[:] = 0.05
     start = time.perf_counter()
-    for _ in range(n_physics_steps // steps_per_call):
+    for ctrl in controls:
+        data.ctrl[:] = ctrl
         mujoco.mj_step(model, data, nstep=steps_per_call)
     return time.perf_counter() - start
 
 
 def bench(scenario: str, sim_seconds: float, repeats: int) -> dict[str, float]:
-    env = gym.make(ENV_IDS[scenario], episode_s=90.0)
+    env = gym.make(ENV_IDS[scenario], episode_s=max(90.0, sim_seconds + 1.0))
     dt = env.unwrapped.dt
     model = env.unwrapped.plant.model
     n_steps = round(sim_seconds / dt)
     physics_per_step = round(dt / model.opt.timestep)
-    rng = np.random.default_rng(0)
+    actions = random_actions(env, n_steps, np.random.default_rng(0))
+    controls = record_controls(env, actions)  # also warms up
     env_times, mj_times = [], []
-    time_env(env, min(n_steps, 50), rng)  # warm up
     for _ in range(repeats):
-        env_times.append(time_env(env, n_steps, rng))
-        mj_times.append(time_mujoco(env, n_steps * physics_per_step, physics_per_step))
+        env_times.append(time_env(env, actions))
+        mj_times.append(time_mujoco(env, controls, physics_per_step))
     env_s, mj_s = statistics.median(env_times), statistics.median(mj_times)
     return {
         "realtime_factor": sim_seconds / env_s,
-        "overhead_vs_mujoco": env_s / mj_s,
+        "overhead_vs_mujoco": statistics.median(e / m for e, m in zip(env_times, mj_times, strict=True)),
         "mujoco_realtime_factor": sim_seconds / mj_s,
         "timestep_s": model.opt.timestep,
         "control_period_s": dt,
@@ -84,8 +95,8 @@ def bench(scenario: str, sim_seconds: float, repeats: int) -> dict[str, float]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--sim-seconds", type=float, default=60.0)
-    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--sim-seconds", type=float, default=5.0)
+    parser.add_argument("--repeats", type=int, default=15)
     parser.add_argument("--scenarios", nargs="+", default=list(ENV_IDS))
     parser.add_argument("--out", type=Path, default=Path("bench_sim.json"))
     args = parser.parse_args()

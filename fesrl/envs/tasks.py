@@ -75,7 +75,7 @@ def reward_terms(
     Returns:
         ``{"tracking": -|err|/error_scale, "stimulation": -cost, "total": sum}``, each of shape ``(...)``.
     """
-    error = np.abs(np.asarray(tracked, dtype=np.float64) - np.asarray(target, dtype=np.float64))
+    error = np.abs(np.subtract(tracked, target, dtype=np.float64))
     stim = np.asarray(stimulation, dtype=np.float64)
     per_channel = stim * stim if spec.stimulation_cost == "square" else stim
     cost = np.add.reduce(per_channel, axis=-1) / stim.shape[-1]

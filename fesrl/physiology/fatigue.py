@@ -58,11 +58,10 @@ def riener_step(fitness: np.ndarray, activation: np.ndarray, dt_s: float, params
     ``k = A/T_fat + (1-A)/T_rec`` and ``mu_inf = (mu_min A/T_fat + (1-A)/T_rec) / k``.
     """
     a = np.minimum(np.maximum(activation, 0.0), 1.0)
-    fatigue_rate = a / params.t_fat_s
-    recovery_rate = (1.0 - a) / params.t_rec_s
-    k = fatigue_rate + recovery_rate
-    mu_inf = (params.mu_min * fatigue_rate + recovery_rate) / k
-    return mu_inf + (np.asarray(fitness, dtype=np.float64) - mu_inf) * np.exp(-k * dt_s)
+    inv_fat, inv_rec = 1.0 / params.t_fat_s, 1.0 / params.t_rec_s
+    k = a * (inv_fat - inv_rec) + inv_rec  # A/T_fat + (1-A)/T_rec
+    mu_inf = (a * (params.mu_min * inv_fat - inv_rec) + inv_rec) / k  # (mu_min A/T_fat + (1-A)/T_rec) / k
+    return mu_inf + (fitness - mu_inf) * np.exp(k * -dt_s)
 
 
 class RienerFatigue:

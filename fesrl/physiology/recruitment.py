@@ -54,16 +54,21 @@ def recruit(intensity: np.ndarray | float, curve: Recruitment) -> np.ndarray:
     Returns:
         recruitment of the channel's reachable pool in [0, 1], same shape as ``intensity``.
     """
-    return recruit_channels(intensity, curve.threshold, curve.saturation, curve.shape == "smoothstep")
+    return recruit_channels(intensity, curve.threshold, curve.saturation, True if curve.shape == "smoothstep" else None)
 
 
 def recruit_channels(
     intensity: np.ndarray | float,
     threshold: np.ndarray | float,
     saturation: np.ndarray | float,
-    smooth: np.ndarray | bool,
+    smooth: np.ndarray | bool | None,
 ) -> np.ndarray:
-    """``recruit`` for several channels at once: each argument broadcasts per channel (the plants' hot path)."""
+    """``recruit`` for several channels at once: each argument broadcasts per channel (the plants' hot path).
+
+    ``smooth`` marks the channels with a smoothstep curve; ``None`` when none has one (skips that branch).
+    """
     x = (np.asarray(intensity, dtype=np.float64) - threshold) / (np.subtract(saturation, threshold))
     x = np.minimum(np.maximum(x, 0.0), 1.0)
+    if smooth is None:
+        return x
     return np.where(smooth, x * x * (3.0 - 2.0 * x), x)

@@ -93,7 +93,8 @@ class FesMujocoPlant:
             raise ValueError(f"recruitment has {len(curves)} curves for {n_ch} channels")
         self._threshold = np.array([c.threshold for c in curves])
         self._saturation = np.array([c.saturation for c in curves])
-        self._smooth = np.array([c.shape == "smoothstep" for c in curves])
+        smooth = np.array([c.shape == "smoothstep" for c in curves])
+        self._smooth = smooth if smooth.any() else None
         fraction = physiology.recruitable_fraction
         self._fraction = np.broadcast_to(np.asarray(fraction, dtype=np.float64), (n_stim,)).copy()
         if np.any(self._fraction <= 0) or np.any(self._fraction > 1):
@@ -155,10 +156,4 @@ class FesMujocoPlant:
         activation, fitness = self._zeros.copy(), self._ones.copy()
         activation[self._stimulated_ids] = self._fraction * self._mean_activation
         fitness[self._stimulated_ids] = self.fatigue.fitness if stimulated_fitness is None else stimulated_fitness
-        return Measurement(
-            time_s=self.time_s,
-            values=self._measure_values(),
-            activation=activation,
-            fitness=fitness,
-            muscle_force_n=-self.data.actuator_force.copy(),
-        )
+        return Measurement(self.time_s, self._measure_values(), activation, fitness, -self.data.actuator_force)

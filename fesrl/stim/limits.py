@@ -51,16 +51,19 @@ def clamp_intensity(requested: object, ceilings: np.ndarray) -> np.ndarray:
             gives zero stimulation on every channel.
         ceilings: per-channel maxima, shape ``(channels,)``.
     """
-    try:
-        values = np.asarray(requested, dtype=np.float64).reshape(-1)
-    except (TypeError, ValueError):
-        return np.zeros_like(ceilings)
-    if values.size == 1:
-        values = np.full(ceilings.shape, values[0])
-    if values.shape != ceilings.shape:
-        return np.zeros_like(ceilings)
-    values = np.where(np.isfinite(values), values, 0.0)
-    return np.minimum(np.maximum(values, 0.0), ceilings)
+    if isinstance(requested, np.ndarray) and requested.shape == ceilings.shape:
+        values = requested.astype(np.float64)  # the common case, a controller's array: skip the checks below
+    else:
+        try:
+            values = np.asarray(requested, dtype=np.float64).reshape(-1)
+        except (TypeError, ValueError):
+            return np.zeros_like(ceilings)
+        if values.size == 1:
+            values = np.full(ceilings.shape, values[0])
+        if values.shape != ceilings.shape:
+            return np.zeros_like(ceilings)
+    values[~np.isfinite(values)] = 0.0
+    return np.minimum(np.maximum(values, 0.0, out=values), ceilings, out=values)
 
 
 class SafetyGate:
@@ -88,4 +91,4 @@ class SafetyGate:
             safe = np.clip(safe, self._last - step, self._last + step)
             safe = np.clip(safe, 0.0, self.ceilings)
         self._last = safe
-        return safe.copy()
+        return safe.copy()  # callers may keep or change what they get; the gate's memory stays its own
