@@ -64,7 +64,10 @@ def precheck(command: str, overrides: list[str]) -> None:
     except MissingConfigException as error:
         fail(missing_config_message(error))
     except (HydraException, OmegaConfBaseException) as error:
-        fail(str(error).strip().splitlines()[0])
+        message = str(error).strip().splitlines()[0]
+        if message.startswith("Could not override"):
+            message = f"{message.rstrip('.')}: no such key in this config (check the controller/scenario chosen)"
+        fail(message)
     except ConfigError as error:
         fail(str(error))
 

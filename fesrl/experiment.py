@@ -109,11 +109,11 @@ def build_controller(cfg: DictConfig, env: FesEnv) -> Controller:
 
 
 # --- episodes and logs ---------------------------------------------------------------------------------------
-def run_metadata(cfg: DictConfig, **extra: str) -> dict[str, str]:
-    """MCAP metadata record of a run's episode."""
+def run_metadata(cfg: DictConfig, controller: str | None = None, **extra: str) -> dict[str, str]:
+    """MCAP metadata record of a run's episode (``controller`` defaults to the config's)."""
     return {
         "scenario": str(cfg.scenario.name),
-        "controller": str(cfg.controller.name),
+        "controller": str(controller or cfg.controller.name),
         "seed": str(cfg.seed),
         "config": OmegaConf.to_yaml(cfg, resolve=True),
         **extra,
@@ -199,16 +199,22 @@ def evaluation_trajectories(cfg: DictConfig) -> dict[str, Any]:
     return {name: name for name in cfg.scenario.test_trajectories}
 
 
-def evaluate(cfg: DictConfig, controller: Controller, run_dir: Path, env: FesEnv | None = None) -> dict[str, Any]:
-    """Run the evaluation trajectories; returns ``{trajectory: metrics}`` and writes MCAPs and figures."""
+def evaluate(
+    cfg: DictConfig, controller: Controller, run_dir: Path, env: FesEnv | None = None, label: str | None = None
+) -> dict[str, Any]:
+    """Run the evaluation trajectories; returns ``{trajectory: metrics}`` and writes MCAPs and figures.
+
+    ``label`` names the controller in logs and figures (default: the config's controller).
+    """
     env = env or build_env(cfg)
+    label = label or str(cfg.controller.name)
     results: dict[str, Any] = {}
     for name, trajectory in evaluation_trajectories(cfg).items():
         path = run_dir / "episodes" / f"eval_{name}.mcap"
         started = time.perf_counter()
         try:
             episode = logged_episode(
-                env, controller, path, run_metadata(cfg, phase="eval", trajectory=name),
+                env, controller, path, run_metadata(cfg, label, phase="eval", trajectory=name),
                 seed=int(cfg.seed), options={"trajectory": trajectory},
             )  # fmt: skip
         except ValueError as error:  # a user trajectory outside the scenario's range, for instance
@@ -220,7 +226,7 @@ def evaluate(cfg: DictConfig, controller: Controller, run_dir: Path, env: FesEnv
         results[name] = metrics
         tracking_figure(
             run_dir / "figures" / f"eval_{name}.png",
-            title=f"{cfg.controller.name} on {cfg.scenario.name}/{name}: RMSE {metrics['rmse']:.2f} {env.task.unit}",
+            title=f"{label} on {cfg.scenario.name}/{name}: RMSE {metrics['rmse']:.2f} {env.task.unit}",
             time_s=episode.time_s,
             measured=episode.measured,
             target=episode.target,
@@ -230,20 +236,25 @@ def evaluate(cfg: DictConfig, controller: Controller, run_dir: Path, env: FesEnv
             fitness_percent=channel_fitness_percent(env, path),
         )
         rmse, overshoot, tv = metrics["rmse"], metrics["max_overshoot"], metrics["stimulation_total_variation"]
-        print(f"eval {name}: RMSE {rmse:.2f} {env.task.unit}, max overshoot {overshoot:.2f}, stimulation TV {tv:.2f}")
+        print(f"eval {label} {name}: RMSE {rmse:.2f} {env.task.unit}, overshoot {overshoot:.2f}, stim TV {tv:.2f}")
     return results
 
 
-def results_table(results: dict[str, Any], controller: str, scenario: str) -> str:
-    """A plain-text table of evaluation metrics."""
+def results_table(
+    results: dict[str, Any], controller: str, scenario: str, baseline: dict[str, Any] | None = None
+) -> str:
+    """A plain-text table of evaluation metrics (and of the shipped PID baseline's, when given)."""
     lines = [
         f"{'scenario':<12}{'controller':<12}{'trajectory':<18}{'RMSE':>9}{'max overshoot':>15}{'stim TV':>10}",
     ]
-    for name, m in results.items():
-        lines.append(
-            f"{scenario:<12}{controller:<12}{name:<18}{m['rmse']:>6.2f} {m['unit']:<3}{m['max_overshoot']:>14.2f}"
-            f"{m['stimulation_total_variation']:>10.2f}"
-        )
+    rows = [(controller, results)] + ([("pid (shipped)", baseline)] if baseline else [])
+    for name in results:
+        for label, table in rows:
+            m = table[name]
+            lines.append(
+                f"{scenario:<12}{label:<14}{name:<16}{m['rmse']:>6.2f} {m['unit']:<3}{m['max_overshoot']:>14.2f}"
+                f"{m['stimulation_total_variation']:>10.2f}"
+            )
     return "\n".join(lines)
 
 
@@ -393,9 +404,13 @@ def command_run(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     else:
         controller = load_sac(run_dir / "checkpoints" / "latest.pt", env)
     results = evaluate(cfg, controller, run_dir, env)
-    metrics = {**prepared, "command": "run", "eval": results, "wall_s": time.perf_counter() - started}
+    metrics = {**prepared, "command": "run", "eval": results}
+    if cfg.controller.name != "pid":  # compare with the shipped PID on the same trajectories, same run
+        pid = PidController(cfg.scenario.name, dt_s=env.dt)
+        metrics["baseline_pid"] = evaluate(cfg, pid, run_dir / "baseline_pid", env, label="pid")
+    metrics["wall_s"] = time.perf_counter() - started
     write_json_atomic(run_dir / "metrics.json", metrics)
-    print(results_table(results, cfg.controller.name, cfg.scenario.name))
+    print(results_table(results, cfg.controller.name, cfg.scenario.name, metrics.get("baseline_pid")))
     print(f"run finished in {metrics['wall_s']:.0f} s; outputs in {run_dir}")
     return metrics
 

@@ -1,7 +1,7 @@
 # fesrl experiment config. Groups hold only what differs; `fesrl <command> --help` lists them.
 defaults:
   - scenario: vertical
-  - controller: pid
+  - controller: sac_gru
   - stimulator: sim
   - task: default
   - profile: quick

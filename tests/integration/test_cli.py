@@ -61,7 +61,8 @@ def test_tune_then_eval_with_the_tuned_gains_file(tmp_path: Path, short_csv: Pat
     assert not (tmp_path / "outcmaes").exists()
     eval_dir = tmp_path / "eval"
     result = fesrl(
-        "eval", f"controller.gains={gains_file}", f"task.trajectory={short_csv}", f"hydra.run.dir={eval_dir}",
+        "eval", "controller=pid", f"controller.gains={gains_file}", f"task.trajectory={short_csv}",
+        f"hydra.run.dir={eval_dir}",
         cwd=tmp_path,
     )  # fmt: skip
     assert result.returncode == 0, result.stderr
@@ -70,7 +71,10 @@ def test_tune_then_eval_with_the_tuned_gains_file(tmp_path: Path, short_csv: Pat
 
 def test_multirun_sweeps_seeds(tmp_path: Path, short_csv: Path) -> None:
     sweep = tmp_path / "sweep"
-    result = fesrl("eval", "-m", "seed=0,1", f"task.trajectory={short_csv}", f"hydra.sweep.dir={sweep}", cwd=tmp_path)
+    result = fesrl(
+        "eval", "-m", "controller=pid", "seed=0,1", f"task.trajectory={short_csv}", f"hydra.sweep.dir={sweep}",
+        cwd=tmp_path,
+    )  # fmt: skip
     assert result.returncode == 0, result.stderr
     runs = sorted(p.parent for p in sweep.glob("*/metrics.json"))
     assert len(runs) == 2
@@ -86,15 +90,18 @@ def test_cfg_job_prints_the_config(tmp_path: Path) -> None:
 @pytest.mark.parametrize(
     ("args", "message"),
     [
-        (["controller=nosuch"], "unknown controller option 'nosuch'; choose one of: pid"),
+        (["controller=nosuch"], "unknown controller option 'nosuch'; choose one of: pid, sac_gru, sac_mlp"),
         (["scenario=moon"], "unknown scenario option 'moon'; choose one of: cycling, horizontal, vertical"),
         (["seed=abc"], "seed='abc' must be an integer"),
         (["stimulator.max_intensity=1.5"], "stimulator.max_intensity=1.5 must be <= 1.0"),
-        (["controller.default_gains.vertical.kp=-0.1"], "controller.default_gains.vertical.kp=-0.1 must be >= 0.0"),
-        (["controller.tune.evaluations=0"], "controller.tune.evaluations=0 must be >= 1"),
-        (["controller.gains=missing.yaml"], "controller.gains=missing.yaml: no such file"),
-        (["task.trajectory=nofile.csv"], "task.trajectory=nofile.csv: no such file"),
-        (["scenario.env.fatigue=sleepy"], "scenario.env.fatigue='sleepy' is not one of"),
+        (["controller=pid", "controller.default_gains.vertical.kp=-0.1"], "vertical.kp=-0.1 must be >= 0"),
+        (["controller=pid", "controller.tune.evaluations=0"], "controller.tune.evaluations=0 must be >= 1"),
+        (["controller=pid", "controller.gains=missing.yaml"], "controller.gains=missing.yaml: no such file"),
+        (["controller.train.episodes=0"], "controller.train.episodes=0 must be >= 1"),
+        (["controller.agent.gamma=1.5"], "controller.agent"),
+        (["controller.default_gains.vertical.kp=1"], "controller.default_gains"),
+        (["controller=pid", "task.trajectory=nofile.csv"], "task.trajectory=nofile.csv: no such file"),
+        (["controller=pid", "scenario.env.fatigue=sleepy"], "scenario.env.fatigue='sleepy' is not one of"),
     ],
 )
 def test_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path: Path, args: list[str], message: str) -> None:

@@ -2,7 +2,7 @@
 name: sac_gru
 checkpoint: null            # eval: a checkpoint written by `fesrl train` (checkpoints/latest.pt)
 train:
-  episodes: 20              # training episodes (quick profile; the paper trained 100-200)
+  episodes: 40              # training episodes (quick profile: `fesrl run` in ~6 min; profile=paper: 200)
   checkpoint_every: 5       # episodes between checkpoints (always one at the end)
 agent:                      # fesrl.control.sac_gru.SACGRUConfig
   hidden_sizes: [256, 256]

@@ -6,3 +6,5 @@ controller:
     evaluations: 300
     episodes_per_evaluation: 5
     episode_s: 90.0
+  train:
+    episodes: 200
