@@ -1,0 +1,37 @@
+"""The benchmark scripts run end to end on tiny settings (smoke only: targets are measured by hand, not in CI)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+SCRIPTS = Path(__file__).resolve().parents[2] / "scripts"
+
+
+def run_script(name: str, *args: str, cwd: Path) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, str(SCRIPTS / name), *args], cwd=cwd, capture_output=True, text=True,
+                          timeout=300)  # fmt: skip
+
+
+def test_bench_sim_smoke(tmp_path: Path) -> None:
+    out = tmp_path / "bench_sim.json"
+    result = run_script("bench_sim.py", "--sim-seconds", "0.5", "--repeats", "1", "--scenarios", "vertical", "cycling",
+                        "--out", str(out), cwd=tmp_path)  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    data = json.loads(out.read_text())
+    assert set(data) == {"vertical", "cycling"}
+    for row in data.values():
+        assert row["realtime_factor"] > 0 and row["overhead_vs_mujoco"] > 0
+    assert "realtime x" in result.stdout
+
+
+def test_bench_learning_smoke(tmp_path: Path) -> None:
+    out = tmp_path / "bench_learning.json"
+    result = run_script("bench_learning.py", "--smoke", "--runs-dir", str(tmp_path / "runs"), "--out", str(out),
+                        cwd=tmp_path)  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    row = json.loads(out.read_text())["results"]["vertical"]["0"]
+    assert row["episodes"] == 3 and row["final_error"] > 0 and 0 < row["learning_share"] < 1
+    assert row["sac_updates_per_s"] > 0
