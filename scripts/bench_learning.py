@@ -1,5 +1,5 @@
-"""Benchmark SAC learning: episodes and wall seconds to reach the error targets, SAC updates per second, and the
-learning phase's share of wall time, per scenario and seed.
+"""Benchmark SAC learning: episodes and wall seconds to reach the error targets, SAC updates per second, the
+learning phase's share of wall time, and the trained agent's ``act`` latency, per scenario and seed.
 
     python scripts/bench_learning.py --scenarios vertical --seeds 0 [--episodes 100] [--out bench_learning.json]
     python scripts/bench_learning.py --smoke        # a few tiny episodes: checks the pipeline, not the targets
@@ -36,6 +36,26 @@ def first_reached(errors: list[float], target: float, window: int) -> int | None
     return None
 
 
+def act_latency_us(run_dir: Path, scenario: str, calls: int = 2000) -> float:
+    """Median wall time of one ``act`` (GRU step + actor, no exploration) of the trained agent, in us."""
+    import torch
+
+    from fesrl.control.sac_gru import SACGRUAgent
+    from fesrl.envs.scenarios import make_env
+
+    torch.set_num_threads(1)
+    env = make_env(scenario)
+    agent = SACGRUAgent.load(run_dir / "checkpoints" / "latest.pt", env.task, len(env.channel_names))
+    obs, _ = env.reset(seed=0)
+    agent.reset(obs)
+    times = []
+    for _ in range(calls):
+        start = time.perf_counter()
+        agent.act(obs)
+        times.append(time.perf_counter() - start)
+    return float(np.median(times) * 1e6)
+
+
 def bench(scenario: str, seed: int, overrides: list[str], runs_dir: Path, window: int) -> dict[str, float | None]:
     run_dir = runs_dir / f"{scenario}_seed{seed}"
     with initialize_config_module(config_module="fesrl.configs", version_base="1.3"):
@@ -59,6 +79,7 @@ def bench(scenario: str, seed: int, overrides: list[str], runs_dir: Path, window
         "wall_s": wall,
         "sac_updates_per_s": float(np.median(rates)) if rates else None,
         "learning_share": learn_s / wall,
+        "act_latency_us": act_latency_us(run_dir, scenario),
     }
 
 
@@ -80,14 +101,15 @@ def main() -> None:
         for scenario in args.scenarios
     }
     print(f"{'scenario':<11}{'seed':>5}{'episodes':>9}{'final err':>10}{'target':>7}{'ep to tgt':>10}"
-          f"{'s to tgt':>9}{'upd/s':>7}{'learn %':>8}")  # fmt: skip
+          f"{'s to tgt':>9}{'upd/s':>7}{'learn %':>8}{'act us':>8}")  # fmt: skip
     for scenario, seeds in results.items():
         for seed, r in seeds.items():
             to_ep = "-" if r["episodes_to_target"] is None else str(r["episodes_to_target"])
             to_s = "-" if r["wall_s_to_target"] is None else f"{r['wall_s_to_target']:.0f}"
             rate = "-" if r["sac_updates_per_s"] is None else f"{r['sac_updates_per_s']:.0f}"
+            share, act = 100 * r["learning_share"], r["act_latency_us"]
             print(f"{scenario:<11}{seed:>5}{r['episodes']:>9}{r['final_error']:>10.2f}{r['target_error']:>7.1f}"
-                  f"{to_ep:>10}{to_s:>9}{rate:>7}{100 * r['learning_share']:>7.0f}%")  # fmt: skip
+                  f"{to_ep:>10}{to_s:>9}{rate:>7}{share:>7.0f}%{act:>8.0f}")  # fmt: skip
     args.out.write_text(json.dumps({"overrides": overrides, "results": results}, indent=2) + "\n")
     print(f"wrote {args.out}")
 

@@ -34,4 +34,4 @@ def test_bench_learning_smoke(tmp_path: Path) -> None:
     assert result.returncode == 0, result.stderr
     row = json.loads(out.read_text())["results"]["vertical"]["0"]
     assert row["episodes"] == 3 and row["final_error"] > 0 and 0 < row["learning_share"] < 1
-    assert row["sac_updates_per_s"] > 0
+    assert row["sac_updates_per_s"] > 0 and row["act_latency_us"] > 0
