@@ -287,7 +287,7 @@ def command_eval(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
 
 def command_tune(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     """CMA-ES over the PID gains; writes ``pid_gains.yaml`` and ``metrics.json``."""
-    from fesrl.control.tuning import tune_pid
+    from fesrl.control.tuning import training_episode_options, tune_pid
 
     if cfg.controller.name != "pid":
         raise ConfigError(f"tune works on controller=pid, not controller={cfg.controller.name}")
@@ -312,6 +312,15 @@ def command_tune(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     )
     controller = build_pid(cfg, result.gains)
     controller.save(run_dir / "pid_gains.yaml")
+    # Log the training episodes that define the tuned gains' fitness, replayed with those gains (the thousands of
+    # candidate episodes in the worker processes are not logged).
+    tune_env = make_env(cfg.scenario.name, **kwargs, episode_s=float(tune.episode_s))
+    for i, (seed, rested) in enumerate(zip(result.episode_seeds, result.episode_rested, strict=True)):
+        logged_episode(
+            tune_env, controller, run_dir / "episodes" / f"tune_best_{i}.mcap",
+            run_metadata(cfg, phase="tune", episode=str(i), rested=str(rested)),
+            seed=seed, options=training_episode_options(tune_env, seed, rested),
+        )  # fmt: skip
     metrics = {
         "command": "tune", "scenario": cfg.scenario.name, "controller": "pid", "seed": int(cfg.seed),
         "tune": {"gains": {"kp": result.gains.kp, "ki": result.gains.ki, "kd": result.gains.kd},

@@ -87,6 +87,17 @@ def _env_key(scenario: str, env_kwargs: dict[str, Any]) -> tuple[str, tuple[tupl
     return scenario, tuple(sorted((k, tuple(v) if isinstance(v, list) else v) for k, v in env_kwargs.items()))
 
 
+def training_episode_options(env: Any, seed: int, rested: bool) -> dict[str, Any] | None:
+    """``env.reset`` options of tuning episode ``seed``: ``None`` (random start), or, ``rested``, a random
+    trajectory drawn from ``seed`` with the env's settings, started the way the test trajectories are."""
+    from fesrl.envs.trajectories import random_trajectory
+
+    if not rested:
+        return None
+    base = env.unwrapped
+    return {"trajectory": random_trajectory(np.random.default_rng(seed), base.training_targets, base.episode_s)}
+
+
 def episode_rmse(
     scenario: str,
     env_kwargs: dict[str, Any],
@@ -103,19 +114,13 @@ def episode_rmse(
     """
     from fesrl.control.rollout import run_episode
     from fesrl.envs.scenarios import make_env
-    from fesrl.envs.trajectories import random_trajectory
 
     key = _env_key(scenario, env_kwargs)
     if key not in _WORKER_ENVS:
         _WORKER_ENVS[key] = make_env(scenario, **env_kwargs)
     env = _WORKER_ENVS[key]
-    options = None
-    if rested:
-        base = env.unwrapped
-        trajectory = random_trajectory(np.random.default_rng(seed), base.training_targets, base.episode_s)
-        options = {"trajectory": trajectory}
     controller = PidController(scenario, PidGains.from_array(gains), dt_s=env.unwrapped.dt, config=config)
-    value = run_episode(env, controller, seed=seed, options=options).rmse
+    value = run_episode(env, controller, seed=seed, options=training_episode_options(env, seed, rested)).rmse
     return value if math.isfinite(value) else FAILED_RMSE
 
 

@@ -59,6 +59,12 @@ def test_tune_then_eval_with_the_tuned_gains_file(tmp_path: Path, short_csv: Pat
     assert gains_file.is_file()
     assert json.loads((tune_dir / "metrics.json").read_text())["tune"]["evaluations"] >= 4
     assert not (tmp_path / "outcmaes").exists()
+    # The logged replays of the tuning episodes reproduce the tuned fitness exactly (mean RMSE over them).
+    replays = [read_episode(p) for p in sorted((tune_dir / "episodes").glob("tune_best_*.mcap"))]
+    assert len(replays) == 1 and replays[0].metadata["phase"] == "tune"
+    replay_rmse = [float(np.sqrt(np.mean((e.measured["elbow_angle_deg"] - e.target) ** 2))) for e in replays]
+    best_rmse = json.loads((tune_dir / "metrics.json").read_text())["tune"]["best_rmse"]
+    assert np.mean(replay_rmse) == pytest.approx(best_rmse, rel=1e-6)
     eval_dir = tmp_path / "eval"
     result = fesrl(
         "eval", "controller=pid", f"controller.gains={gains_file}", f"task.trajectory={short_csv}",
