@@ -434,5 +434,3 @@ def execute(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
     return COMMANDS[cfg.command](cfg, run_dir)
 
-
-_ = tqdm  # progress bars come from the loops that use them (tuning, training)

@@ -7,17 +7,15 @@ from __future__ import annotations
 
 import numpy as np
 
+from fesrl.control.rollout import rmse  # one definition, shared with tuning and training
+
+__all__ = ["episode_metrics", "hold_segments", "max_overshoot", "rmse", "total_variation"]
+
 TARGET_CHANGE_THRESHOLD = 2.0
 """A target moving by more than this (deg or RPM) between two samples, or ramping to a new hold, starts a segment
 whose overshoot is measured."""
 
 
-def rmse(measured: np.ndarray, target: np.ndarray) -> float:
-    """Root-mean-square tracking error; ``measured`` and ``target`` of shape ``(T,)``."""
-    error = np.asarray(measured, dtype=np.float64) - np.asarray(target, dtype=np.float64)
-    if error.size == 0:
-        raise ValueError("rmse of an empty episode")
-    return float(np.sqrt(np.mean(error**2)))
 
 
 def hold_segments(target: np.ndarray, tolerance: float = 1e-6) -> list[tuple[int, int]]:
