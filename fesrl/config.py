@@ -71,6 +71,7 @@ def check_common(cfg: DictConfig) -> None:
     require_number(cfg, "scenario.env.control_period_s", low=0.0, low_open=True, high=1.0)
     require_number(cfg, "scenario.env.episode_s", low=0.0, low_open=True)
     require_number(cfg, "scenario.env.error_scale", low=0.0, low_open=True)
+    require_number(cfg, "scenario.env.stimulation_change_weight", low=0.0)
     require_number(cfg, "stimulator.max_intensity", low=0.0, low_open=True, high=1.0)
     require_number(cfg, "stimulator.max_slew_per_s", low=0.0, low_open=True, optional=True)
     require_file(cfg, "task.trajectory")

@@ -159,7 +159,9 @@ def flatten_episodes(
     if her:
         for episode, rep in zip(episodes, reps, strict=True):
             reached, next_reached = hindsight_targets(episode, spec)
-            reward = reward_terms(episode.obs[1:, spec.tracked_index], reached, episode.actions, spec)["total"]
+            previous = np.concatenate([np.zeros_like(episode.actions[:1]), episode.actions[:-1]])
+            reward = reward_terms(episode.obs[1:, spec.tracked_index], reached, episode.actions, spec, previous)
+            reward = reward["total"]
             parts.append(
                 parts[0]._replace(
                     reps=rep[:-1],

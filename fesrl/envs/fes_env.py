@@ -78,6 +78,7 @@ class FesEnv(gym.Env):
         self.trajectory_name = "random"
         self.time_s = 0.0
         self._steps_left = 0
+        self._previous_applied = np.zeros(len(self.channel_names))
 
     # --- gymnasium API --------------------------------------------------------------------------------------
     def reset(
@@ -109,6 +110,7 @@ class FesEnv(gym.Env):
         self._targets = target_at(self.trajectory, np.arange(self._steps_left + 1) * self.dt)
         self._step_index = 0
         self.gate.reset()
+        self._previous_applied = np.zeros(len(self.channel_names))
         self.time_s = 0.0
         measurement = self.plant.reset(self.np_random, randomize=randomize, target=float(self._targets[0]))
         zero = np.zeros(len(self.channel_names))
@@ -124,7 +126,10 @@ class FesEnv(gym.Env):
         given_target = float(self._targets[min(self._step_index - 1, len(self._targets) - 1)])
         target = float(self._targets[min(self._step_index, len(self._targets) - 1)])
         obs = self._observation(measurement, target)
-        terms = reward_terms(measurement.values[self.task.tracked_index], given_target, applied, self.task)
+        terms = reward_terms(
+            measurement.values[self.task.tracked_index], given_target, applied, self.task, self._previous_applied
+        )
+        self._previous_applied = applied
         truncated = self._steps_left <= 0
         info = self._info(measurement, action, applied, terms, target)
         return obs, float(terms["total"]), False, truncated, info

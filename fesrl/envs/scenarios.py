@@ -85,6 +85,7 @@ def make_env(
     max_intensity: float | tuple[float, ...] = 1.0,
     max_slew_per_s: float | None = None,
     error_scale: float = 2.0,
+    stimulation_change_weight: float = 0.0,
 ) -> FesEnv:
     """Build the simulated ``scenario`` env.
 
@@ -107,6 +108,7 @@ def make_env(
         max_intensity: safety-gate ceiling, normalised, per channel or for all.
         max_slew_per_s: safety-gate slew limit in intensity per s, or ``None``.
         error_scale: tracking error (deg or RPM) that costs one reward unit.
+        stimulation_change_weight: weight of the optional reward cost on ``mean|a[t] - a[t-1]|`` (0: the paper's).
     """
     if fatigue not in FATIGUE_MODELS and fatigue != "none":
         raise ValueError(f"unknown fatigue model {fatigue!r}; choose one of 'riener', '3cc', None")
@@ -132,12 +134,12 @@ def make_env(
         from fesrl.plants.cycling import CyclingPlant
 
         plant = CyclingPlant(physiology)
-        task = cycling_task(error_scale)
+        task = cycling_task(error_scale, stimulation_change_weight)
     else:
         from fesrl.plants.arm import ArmPlant
 
         plant = ArmPlant(scenario, physiology)  # type: ignore[arg-type]
-        task = arm_task(scenario, error_scale)
+        task = arm_task(scenario, error_scale, stimulation_change_weight)
     limits = StimulationLimits(
         max_intensity=tuple(max_intensity) if isinstance(max_intensity, list | tuple) else max_intensity,
         max_slew_per_s=max_slew_per_s,

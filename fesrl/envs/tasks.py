@@ -35,6 +35,8 @@ class TaskSpec:
         error_scale: tracking error (in the tracked entry's unit) that costs 1 reward unit.
         stimulation_cost: ``square`` (vertical arm: ``a^2``, one channel) or ``mean`` (``mean(a)`` over channels).
         unit: unit of the tracked quantity, for tables (``deg`` or ``RPM``).
+        change_weight: weight of an optional stimulation-change cost ``mean_c |a[t] - a[t-1]|`` (0, the paper's
+            reward, by default); it discourages chattering stimulation, which the paper's RL did not show.
     """
 
     name: str
@@ -47,8 +49,11 @@ class TaskSpec:
     error_scale: float
     stimulation_cost: StimulationCost
     unit: str
+    change_weight: float = 0.0
 
     def __post_init__(self) -> None:
+        if not self.change_weight >= 0:
+            raise ValueError(f"change_weight must be >= 0, got {self.change_weight}")
         n = len(self.obs_names)
         if len(self.obs_low) != n or len(self.obs_high) != n:
             raise ValueError(f"obs_low/obs_high need {n} entries, got {len(self.obs_low)}/{len(self.obs_high)}")
@@ -63,6 +68,7 @@ def reward_terms(
     target: np.ndarray | float,
     stimulation: np.ndarray,
     spec: TaskSpec,
+    previous_stimulation: np.ndarray | None = None,
 ) -> dict[str, np.ndarray]:
     """Reward of a step, term by term; broadcasts over leading batch dimensions.
 
@@ -71,16 +77,23 @@ def reward_terms(
         target: its target, same unit and shape.
         stimulation: applied normalised intensity per channel in [0, 1], shape ``(..., channels)``.
         spec: the task.
+        previous_stimulation: the step before's applied intensity, same shape as ``stimulation`` (zeros at an
+            episode's start); used only when ``spec.change_weight > 0``.
 
     Returns:
-        ``{"tracking": -|err|/error_scale, "stimulation": -cost, "total": sum}``, each of shape ``(...)``.
+        ``{"tracking": -|err|/error_scale, "stimulation": -cost, "total": sum}``, each of shape ``(...)``, plus
+        ``"change"`` (``-change_weight * mean|a - a_prev|``) when ``spec.change_weight > 0``.
     """
     error = np.abs(np.subtract(tracked, target, dtype=np.float64))
     stim = np.asarray(stimulation, dtype=np.float64)
     per_channel = stim * stim if spec.stimulation_cost == "square" else stim
     cost = np.add.reduce(per_channel, axis=-1) / stim.shape[-1]
     tracking = -error / spec.error_scale
-    return {"tracking": tracking, "stimulation": -cost, "total": tracking - cost}
+    if spec.change_weight == 0.0:
+        return {"tracking": tracking, "stimulation": -cost, "total": tracking - cost}
+    previous = np.zeros_like(stim) if previous_stimulation is None else np.asarray(previous_stimulation, np.float64)
+    change = -spec.change_weight * np.add.reduce(np.abs(stim - previous), axis=-1) / stim.shape[-1]
+    return {"tracking": tracking, "stimulation": -cost, "change": change, "total": tracking - cost + change}
 
 
 ARM_ANGLE_RANGE_DEG = (0.0, 130.0)
@@ -93,7 +106,7 @@ CADENCE_RANGE_RPM = (-20.0, 100.0)
 """Normalisation range for cadence; FES cycling runs at about 30-60 RPM (de Sousa et al. 2016)."""
 
 
-def arm_task(name: str, error_scale_deg: float = 2.0) -> TaskSpec:
+def arm_task(name: str, error_scale_deg: float = 2.0, change_weight: float = 0.0) -> TaskSpec:
     """Arm task: ``[elbow_angle_deg, elbow_velocity_deg_s, target_angle_deg]``.
 
     The vertical arm pays ``a^2`` for stimulation (one channel), the horizontal arm ``mean(a)`` (two channels), as
@@ -110,11 +123,12 @@ def arm_task(name: str, error_scale_deg: float = 2.0) -> TaskSpec:
         periodic_indices=(),
         error_scale=error_scale_deg,
         stimulation_cost=cost,
+        change_weight=change_weight,
         unit="deg",
     )
 
 
-def cycling_task(error_scale_rpm: float = 2.0) -> TaskSpec:
+def cycling_task(error_scale_rpm: float = 2.0, change_weight: float = 0.0) -> TaskSpec:
     """Cycling task: ``[crank_angle_deg, cadence_rpm, target_cadence_rpm]``, crank angle in [0, 360)."""
     return TaskSpec(
         name="cycling",
@@ -126,5 +140,6 @@ def cycling_task(error_scale_rpm: float = 2.0) -> TaskSpec:
         periodic_indices=(0,),
         error_scale=error_scale_rpm,
         stimulation_cost="mean",
+        change_weight=change_weight,
         unit="RPM",
     )

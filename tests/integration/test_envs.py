@@ -98,3 +98,28 @@ def test_fatigue_keyword_chooses_the_model() -> None:
     assert type(gym.make("fesrl/ArmVertical-v0", fatigue=None).unwrapped.plant.fatigue).__name__ == "NoFatigue"
     with pytest.raises(ValueError, match="unknown fatigue model 'tired'"):
         gym.make("fesrl/ArmVertical-v0", fatigue="tired")
+
+
+def test_stimulation_change_cost_matches_the_batch_recomputation() -> None:
+    """The env's reward and the hindsight recomputation (``reward_terms`` over a whole episode) agree."""
+    from fesrl.envs.tasks import reward_terms
+
+    env = gym.make("fesrl/ArmHorizontal-v0", episode_s=3.0, stimulation_change_weight=0.5)
+    obs, _ = env.reset(seed=1)
+    rng = np.random.default_rng(0)
+    observations, actions, rewards, done = [obs], [], [], False
+    while not done:
+        obs, reward, terminated, truncated, info = env.step(rng.uniform(0, 1, 2))
+        observations.append(obs)
+        actions.append(info["stimulation_applied"])
+        rewards.append(reward)
+        done = terminated or truncated
+        assert "change" in info["reward_terms"]
+    observations, actions = np.array(observations), np.array(actions)
+    previous = np.vstack([np.zeros((1, 2)), actions[:-1]])
+    task = env.unwrapped.task
+    batch = reward_terms(observations[1:, 0], observations[:-1, 2], actions, task, previous)["total"]
+    assert batch == pytest.approx(np.array(rewards), abs=1e-4)  # float32 observations
+    plain_task = gym.make("fesrl/ArmHorizontal-v0").unwrapped.task
+    plain = reward_terms(observations[1:, 0], observations[:-1, 2], actions, plain_task)["total"]
+    assert np.mean(batch) < np.mean(plain)

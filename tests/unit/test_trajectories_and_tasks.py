@@ -71,3 +71,11 @@ def test_rewards_by_hand() -> None:
     cycling = cycling_task(error_scale_rpm=2.0)
     batch = reward_terms(np.array([40.0, 50.0]), np.array([50.0, 50.0]), np.full((2, 6), 0.3), cycling)
     assert batch["total"] == pytest.approx([-5.3, -0.3])
+
+
+def test_stimulation_change_cost_by_hand() -> None:
+    task = arm_task("horizontal", change_weight=2.0)
+    terms = reward_terms(40.0, 40.0, np.array([0.4, 0.2]), task, np.array([0.1, 0.3]))
+    assert terms["change"] == pytest.approx(-2.0 * (0.3 + 0.1) / 2)
+    assert terms["total"] == pytest.approx(-0.3 - 0.4)
+    assert "change" not in reward_terms(40.0, 40.0, np.array([0.4, 0.2]), arm_task("horizontal"))
