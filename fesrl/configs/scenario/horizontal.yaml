@@ -5,5 +5,5 @@ env:
   control_period_s: 0.1
   episode_s: 90.0
   error_scale: 2.0
-  stimulation_change_weight: 0.0  # optional reward cost on mean|a[t]-a[t-1]| (0: the paper's reward)
+  stimulation_change_weight: 2.0  # reward cost on mean|a[t]-a[t-1]|; 0 is the paper's reward (the env's default)
 test_trajectories: [horizontal_6min]
