@@ -18,8 +18,9 @@ from pathlib import Path
 
 import numpy as np
 from hydra import compose, initialize_config_module
+from omegaconf import DictConfig
 
-from fesrl.experiment import execute
+from fesrl.experiment import build_env, execute
 
 TARGET_ERROR = {"vertical": 5.0, "horizontal": 5.0, "cycling": 10.0}
 SMOKE_OVERRIDES = [
@@ -36,15 +37,14 @@ def first_reached(errors: list[float], target: float, window: int) -> int | None
     return None
 
 
-def act_latency_us(run_dir: Path, scenario: str, calls: int = 2000) -> float:
+def act_latency_us(run_dir: Path, cfg: DictConfig, calls: int = 2000) -> float:
     """Median wall time of one ``act`` (GRU step + actor, no exploration) of the trained agent, in us."""
     import torch
 
     from fesrl.control.sac_gru import SACGRUAgent
-    from fesrl.envs.scenarios import make_env
 
     torch.set_num_threads(1)
-    env = make_env(scenario)
+    env = build_env(cfg)  # the run's own env: its task must match the checkpoint's
     agent = SACGRUAgent.load(run_dir / "checkpoints" / "latest.pt", env.task, len(env.channel_names))
     obs, _ = env.reset(seed=0)
     agent.reset(obs)
@@ -79,7 +79,7 @@ def bench(scenario: str, seed: int, overrides: list[str], runs_dir: Path, window
         "wall_s": wall,
         "sac_updates_per_s": float(np.median(rates)) if rates else None,
         "learning_share": learn_s / wall,
-        "act_latency_us": act_latency_us(run_dir, scenario),
+        "act_latency_us": act_latency_us(run_dir, cfg),
     }
 
 
