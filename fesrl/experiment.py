@@ -7,8 +7,6 @@ episode under ``episodes/``, controller files, and a tracking figure (PNG) per e
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 import time
 from pathlib import Path
 from typing import Any
@@ -17,6 +15,7 @@ import numpy as np
 from omegaconf import DictConfig, OmegaConf
 from tqdm import tqdm
 
+from fesrl.atomic_io import write_atomic
 from fesrl.config import ConfigError, check_common, check_pid, check_sac, require_file, trajectory_from_csv
 from fesrl.control.base import Controller
 from fesrl.control.pid import PidConfig, PidController, PidFileError, PidGains
@@ -182,12 +181,7 @@ def channel_fitness_percent(env: FesEnv, path: Path) -> np.ndarray:
 
 def write_json_atomic(path: Path, data: Any) -> None:
     """Write JSON through a temporary file and ``os.replace``: a reader never sees half a file."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    with os.fdopen(fd, "w") as f:
-        json.dump(data, f, indent=2, sort_keys=True)
-        f.write("\n")
-    os.replace(tmp, path)
+    write_atomic(path, lambda f: f.write((json.dumps(data, indent=2, sort_keys=True) + "\n").encode()))
 
 
 # --- evaluation ----------------------------------------------------------------------------------------------

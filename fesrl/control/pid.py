@@ -19,14 +19,13 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
+from fesrl.atomic_io import write_atomic
 from fesrl.control.base import Transition
 from fesrl.envs.tasks import TaskSpec, arm_task, cycling_task
 
@@ -284,17 +283,7 @@ class PidController:
             "config": asdict(self.config),
             "pattern_lookahead_s": self.pattern_lookahead_s,
         }
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-        try:
-            with os.fdopen(fd, "w") as f:
-                json.dump(payload, f, indent=2)
-                f.write("\n")
-                f.flush()
-                os.fsync(f.fileno())
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        write_atomic(path, lambda f: f.write((json.dumps(payload, indent=2) + "\n").encode()))
 
     @classmethod
     def load(cls, path: Path, expected_scenario: str | None = None, pattern: PatternFn | None = None) -> PidController:

@@ -9,8 +9,6 @@ representation is the normalised measured state, everything else is the same cod
 from __future__ import annotations
 
 import dataclasses
-import os
-import tempfile
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -19,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from fesrl.atomic_io import write_atomic
 from fesrl.control.base import Transition
 from fesrl.control.replay import Episode, EpisodeReplay, build_flat_buffer
 from fesrl.control.sac import SACNets, SACOptimisers, SACUpdateConfig, sac_update
@@ -273,17 +272,7 @@ class SACGRUAgent:
     def save(self, path: Path) -> None:
         """Write the checkpoint to ``path`` atomically (temporary file in the same folder, then ``os.replace``)."""
         path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-        try:
-            with os.fdopen(fd, "wb") as f:
-                torch.save(self.state_dict(), f)
-                f.flush()
-                os.fsync(f.fileno())
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        write_atomic(path, lambda f: torch.save(self.state_dict(), f))
 
     @classmethod
     def load(cls, path: Path, expected_task: TaskSpec, expected_channels: int) -> SACGRUAgent:
