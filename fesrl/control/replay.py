@@ -100,6 +100,8 @@ class FlatTransitions(NamedTuple):
         next_targets: target of step ``t + 1``, float32 ``(N,)``.
         dones: 1.0 where the step was terminal, float32 ``(N,)``.
         hindsight: True for relabelled copies, bool ``(N,)``.
+        tracked: tracked value measured at step ``t`` (physical unit), float32 ``(N,)``.
+        next_tracked: tracked value at step ``t + 1``, float32 ``(N,)``.
     """
 
     reps: np.ndarray
@@ -110,6 +112,8 @@ class FlatTransitions(NamedTuple):
     next_targets: np.ndarray
     dones: np.ndarray
     hindsight: np.ndarray
+    tracked: np.ndarray
+    next_tracked: np.ndarray
 
 
 def hindsight_targets(episode: Episode, spec: TaskSpec) -> tuple[np.ndarray, np.ndarray]:
@@ -144,6 +148,7 @@ def flatten_episodes(
         if len(rep) != len(episode.obs):
             raise ValueError(f"{len(rep)} representations for {len(episode.obs)} observations")
         target = episode.obs[:, spec.target_index].astype(np.float32)
+        tracked = episode.obs[:, spec.tracked_index].astype(np.float32)
         parts.append(
             FlatTransitions(
                 reps=rep[:-1],
@@ -154,27 +159,45 @@ def flatten_episodes(
                 next_targets=target[1:],
                 dones=episode.terminated.astype(np.float32),
                 hindsight=np.zeros(episode.num_steps, dtype=bool),
+                tracked=tracked[:-1],
+                next_tracked=tracked[1:],
             )
         )
     if her:
-        for episode, rep in zip(episodes, reps, strict=True):
+        for real, episode in zip(list(parts), episodes, strict=True):
             reached, next_reached = hindsight_targets(episode, spec)
             previous = np.concatenate([np.zeros_like(episode.actions[:1]), episode.actions[:-1]])
             reward = reward_terms(episode.obs[1:, spec.tracked_index], reached, episode.actions, spec, previous)
             reward = reward["total"]
             parts.append(
-                parts[0]._replace(
-                    reps=rep[:-1],
+                real._replace(
                     targets=reached,
-                    actions=episode.actions,
                     rewards=reward.astype(np.float32),
-                    next_reps=rep[1:],
                     next_targets=next_reached,
-                    dones=episode.terminated.astype(np.float32),
                     hindsight=np.ones(episode.num_steps, dtype=bool),
                 )
             )
     return FlatTransitions(*(np.concatenate(column) for column in zip(*parts, strict=True)))
+
+
+def goal_features(
+    scaler: ObservationScaler, tracked: np.ndarray, target: np.ndarray, error_input: bool
+) -> np.ndarray:
+    """What the networks see of the target: ``target_norm``, then (if ``error_input``) the error feature.
+
+    Args:
+        scaler: the task's normalisation.
+        tracked: measured tracked value (physical unit), shape ``(N,)``.
+        target: target (same unit), shape ``(N,)``.
+        error_input: add :meth:`ObservationScaler.error_feature`.
+
+    Returns:
+        float32 ``(N, 1)`` or ``(N, 2)``.
+    """
+    columns = [scaler.target_norm(target)]
+    if error_input:
+        columns.append(scaler.error_feature(tracked, target))
+    return np.stack(columns, axis=-1)
 
 
 class FlatBuffer:
@@ -182,14 +205,17 @@ class FlatBuffer:
 
     Args:
         transitions: flat transitions.
-        scaler: normalises the targets; the network input is ``concat(rep, target_norm)``.
+        scaler: normalises the targets; the network input is ``concat(rep, goal_features)``.
+        error_input: the goal features include the tracking-error feature.
     """
 
-    def __init__(self, transitions: FlatTransitions, scaler: ObservationScaler) -> None:
+    def __init__(self, transitions: FlatTransitions, scaler: ObservationScaler, error_input: bool = False) -> None:
         self.transitions = transitions
-        target, next_target = scaler.target_norm(transitions.targets), scaler.target_norm(transitions.next_targets)
-        self.obs = torch.from_numpy(np.concatenate([transitions.reps, target[:, None]], axis=1))
-        self.next_obs = torch.from_numpy(np.concatenate([transitions.next_reps, next_target[:, None]], axis=1))
+        t = transitions
+        goal = goal_features(scaler, t.tracked, t.targets, error_input)
+        next_goal = goal_features(scaler, t.next_tracked, t.next_targets, error_input)
+        self.obs = torch.from_numpy(np.concatenate([t.reps, goal], axis=1))
+        self.next_obs = torch.from_numpy(np.concatenate([t.next_reps, next_goal], axis=1))
         self.actions = torch.from_numpy(np.ascontiguousarray(transitions.actions, dtype=np.float32))
         self.rewards = torch.from_numpy(transitions.rewards)
         self.dones = torch.from_numpy(transitions.dones)
@@ -209,6 +235,8 @@ Encoder = Callable[[Sequence[Episode]], list[np.ndarray]]
 """Maps episodes to per-observation representations ``(T_i + 1, rep_dim)`` (the GRU, or plain normalisation)."""
 
 
-def build_flat_buffer(episodes: Sequence[Episode], encode: Encoder, scaler: ObservationScaler, her: bool) -> FlatBuffer:
+def build_flat_buffer(
+    episodes: Sequence[Episode], encode: Encoder, scaler: ObservationScaler, her: bool, error_input: bool = False
+) -> FlatBuffer:
     """Re-encode ``episodes`` with ``encode`` and build the temporary buffer (with hindsight copies if ``her``)."""
-    return FlatBuffer(flatten_episodes(episodes, encode(episodes), scaler.spec, her), scaler)
+    return FlatBuffer(flatten_episodes(episodes, encode(episodes), scaler.spec, her), scaler, error_input)

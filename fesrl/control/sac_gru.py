@@ -19,7 +19,7 @@ import torch
 
 from fesrl.atomic_io import write_atomic
 from fesrl.control.base import Transition
-from fesrl.control.replay import Episode, EpisodeReplay, build_flat_buffer
+from fesrl.control.replay import Episode, EpisodeReplay, build_flat_buffer, goal_features
 from fesrl.control.sac import SACNets, SACOptimisers, SACUpdateConfig, sac_update
 from fesrl.control.state_rep import ObservationScaler, StateRepresentation
 from fesrl.envs.tasks import TaskSpec
@@ -68,6 +68,18 @@ class SACGRUConfig:
     """Add a hindsight copy of every transition (target := tracked value reached)."""
     use_gru: bool = True
     """False: the ``sac_mlp`` ablation, the networks see the normalised raw observation."""
+    observation_input: bool = False
+    """True: actor and critics see ``concat(z[t], s[t], target[t])``, the GRU's summary of the history *and* the
+    normalised measurement itself (crank angle as sin/cos), not the summary alone (the paper). Ours, for cycling:
+    the phase-dependent muscle pattern needs the crank angle exactly, which 20 GRU units trained for one-step
+    prediction carry only loosely. No effect with ``use_gru=False`` (the measurement is already the input)."""
+    error_input: bool = False
+    """True: the networks also see the tracking error at a fixed gain
+    (:meth:`~fesrl.control.state_rep.ObservationScaler.error_feature`), recomputed for hindsight copies. Ours: the
+    target and measurement, each normalised over its whole range, resolve a few RPM of error only weakly."""
+    gru_episodes_per_epoch: int | None = None
+    """At most this many stored episodes (drawn at random) per GRU epoch; None: all of them. Bounds the learning
+    phase's GRU cost, which otherwise grows with the buffer (18 ms per 1800-step episode and epoch, measured)."""
     warmup_episodes: int = 2
     """First episodes explored with uniform random actions instead of the policy."""
     seed: int = 0
@@ -78,6 +90,8 @@ class SACGRUConfig:
         for name in positive:
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+        if self.gru_episodes_per_epoch is not None and self.gru_episodes_per_epoch <= 0:
+            raise ValueError(f"gru_episodes_per_epoch must be > 0 or None, got {self.gru_episodes_per_epoch}")
         for name in ("updates_per_episode", "gru_epochs", "warmup_episodes"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
@@ -112,8 +126,11 @@ class SACGRUAgent:
             self.state_rep = (
                 StateRepresentation(task, channels, config.gru_hidden, config.gru_lr) if config.use_gru else None
             )
-            rep_dim = config.gru_hidden if config.use_gru else self.scaler.feature_dim
-            self.nets = SACNets.build(rep_dim + 1, channels, config.hidden_sizes, config.initial_alpha)
+            rep_dim = self.scaler.feature_dim
+            if config.use_gru:
+                rep_dim = config.gru_hidden + (self.scaler.feature_dim if config.observation_input else 0)
+            goal_dim = 2 if config.error_input else 1
+            self.nets = SACNets.build(rep_dim + goal_dim, channels, config.hidden_sizes, config.initial_alpha)
         self.optimisers = SACOptimisers.build(self.nets, config.lr, config.alpha_lr)
         self.update_config = SACUpdateConfig(config.gamma, config.tau, target_entropy=-float(channels))
         self.replay = EpisodeReplay(config.buffer_capacity_steps)
@@ -156,16 +173,20 @@ class SACGRUAgent:
         self._start_episode(obs)
 
     def _policy_input(self, obs: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
-        """``concat(z[t], target_norm[t])`` ``(1, rep_dim + 1)`` and ``s[t]``'s features; commits the last step."""
+        """``concat(z[t], goal[t])`` ``(1, input_dim)`` and ``s[t]``'s features; commits the last step."""
         features = torch.from_numpy(self.scaler.features(obs))
         if self.state_rep is not None:
             if self._pending is not None:
                 self._hidden = self.state_rep.advance(self._hidden, *self._pending)
             rep = self.state_rep.represent(self._hidden, features)
+            if self.config.observation_input:
+                rep = torch.cat([rep, features])
         else:
             rep = features
-        target = torch.from_numpy(self.scaler.target_norm(obs[self.task.target_index : self.task.target_index + 1]))
-        return torch.cat([rep, target])[None], features
+        tracked = obs[self.task.tracked_index : self.task.tracked_index + 1]
+        target = obs[self.task.target_index : self.task.target_index + 1]
+        goal = torch.from_numpy(goal_features(self.scaler, tracked, target, self.config.error_input)[0])
+        return torch.cat([rep, goal])[None], features
 
     def act(self, obs: np.ndarray, explore: bool = False) -> np.ndarray:
         """Normalised intensity per channel in [0, 1], float64 ``(channels,)``.
@@ -203,9 +224,13 @@ class SACGRUAgent:
     # ----- learning phase ----------------------------------------------------------------------------------------
 
     def _encode(self, episodes: Sequence[Episode]) -> list[np.ndarray]:
-        if self.state_rep is not None:
-            return self.state_rep.encode(episodes)
-        return [self.scaler.features(e.obs) for e in episodes]
+        if self.state_rep is None:
+            return [self.scaler.features(e.obs) for e in episodes]
+        encoded = self.state_rep.encode(episodes)
+        if not self.config.observation_input:
+            return encoded
+        measured = [self.scaler.features(e.obs) for e in episodes]
+        return [np.concatenate([z, m], axis=1) for z, m in zip(encoded, measured, strict=True)]
 
     def learn(self) -> dict[str, float]:
         """Train the GRU, rebuild the temporary buffer, run the SAC updates; mean metrics of the phase.
@@ -221,9 +246,10 @@ class SACGRUAgent:
         if self.state_rep is not None:
             c = self.config
             metrics |= self.state_rep.train(
-                episodes, c.gru_epochs, c.gru_bptt_steps, c.gru_batch_episodes, self.torch_rng
-            )
-        buffer = build_flat_buffer(episodes, self._encode, self.scaler, self.config.her)
+                episodes, c.gru_epochs, c.gru_bptt_steps, c.gru_batch_episodes, self.torch_rng,
+                episodes_per_epoch=c.gru_episodes_per_epoch,
+            )  # fmt: skip
+        buffer = build_flat_buffer(episodes, self._encode, self.scaler, self.config.her, self.config.error_input)
         metrics["charts/buffer_transitions"] = float(len(buffer))
         if len(buffer) >= self.config.batch_size and self.config.updates_per_episode > 0:
             update_start = time.perf_counter()

@@ -33,6 +33,10 @@ if TYPE_CHECKING:
     from fesrl.control.replay import Episode
 
 
+ERROR_FEATURE_SCALES = 4.0
+"""Reward error scales at which the error feature reaches tanh(1) = 0.76 (8 RPM or deg at the default 2); ours."""
+
+
 class ObservationScaler:
     """Fixed normalisation of a task's observation ``[measured..., target]``.
 
@@ -71,6 +75,15 @@ class ObservationScaler:
     def target_norm(self, target: np.ndarray | float) -> np.ndarray:
         """Target (tracked quantity's unit) scaled to [-1, 1] by the target entry's range, float32, same shape."""
         return self._scale(np.asarray(target, dtype=np.float64), self.spec.target_index).astype(np.float32)
+
+    def error_feature(self, tracked: np.ndarray | float, target: np.ndarray | float) -> np.ndarray:
+        """``tanh((target - tracked) / (ERROR_FEATURE_SCALES * error_scale))``, float32, same shape.
+
+        The tracking error at a gain fixed by the reward's ``error_scale`` (0.125 per RPM or deg at the default
+        2), where the target and measurement entries, normalised over their whole ranges, differ by 0.017 per unit.
+        """
+        error = np.subtract(target, tracked, dtype=np.float64) / (ERROR_FEATURE_SCALES * self.spec.error_scale)
+        return np.tanh(error).astype(np.float32)
 
 
 def pad_episodes(
@@ -198,12 +211,15 @@ class StateRepresentation:
         bptt_steps: int,
         batch_episodes: int,
         generator: torch.Generator | None = None,
+        *,
+        episodes_per_epoch: int | None = None,
     ) -> dict[str, float]:
         """Fit the next-state prediction on stored episodes with truncated BPTT.
 
-        Each epoch visits every episode once, in minibatches of ``batch_episodes`` episodes in random order; each
-        minibatch runs through its episodes in windows of ``bptt_steps`` steps, one Adam step per window, the
-        hidden state carried across windows without gradient.
+        Each epoch visits every episode once (or ``episodes_per_epoch`` of them, drawn without replacement), in
+        minibatches of ``batch_episodes`` episodes in random order; each minibatch runs through its episodes in
+        windows of ``bptt_steps`` steps, one Adam step per window, the hidden state carried across windows without
+        gradient.
 
         Args:
             episodes: stored episodes.
@@ -211,6 +227,7 @@ class StateRepresentation:
             bptt_steps: window length of truncated back-propagation through time (control steps).
             batch_episodes: episodes per minibatch.
             generator: source of the shuffling.
+            episodes_per_epoch: at most this many episodes per epoch; None: all.
 
         Returns:
             ``losses/gru_prediction`` (mean over the last epoch's windows) and ``losses/gru_prediction_first``
@@ -221,7 +238,7 @@ class StateRepresentation:
         epoch_losses: list[float] = []
         for _ in range(epochs):
             total, count = 0.0, 0.0
-            order = torch.randperm(len(episodes), generator=generator).tolist()
+            order = torch.randperm(len(episodes), generator=generator).tolist()[:episodes_per_epoch]
             for first in range(0, len(order), batch_episodes):
                 chosen = [episodes[i] for i in order[first : first + batch_episodes]]
                 feats, acts, lengths = pad_episodes(

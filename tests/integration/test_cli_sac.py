@@ -76,3 +76,24 @@ def test_mismatched_or_broken_checkpoint_is_one_line_exit_2(tmp_path: Path) -> N
     assert result.returncode == 2 and "cannot read checkpoint" in result.stderr and "Traceback" not in result.stderr
     result = fesrl("eval", "controller=sac_gru", cwd=tmp_path)
     assert result.returncode == 2 and "controller.checkpoint=None" in result.stderr
+
+
+@pytest.mark.parametrize(
+    ("overrides", "expected"),
+    [
+        (["scenario=vertical"], (False, False, None)),
+        (["scenario=cycling"], (True, True, 16)),
+        (["scenario=cycling", "controller=sac_mlp"], (True, True, 16)),
+        (["scenario=cycling", "controller.agent.error_input=false"], (True, False, 16)),
+    ],
+)
+def test_scenario_agent_block_sets_the_defaults_and_the_command_line_wins(
+    overrides: list[str], expected: tuple[bool, bool, int | None]
+) -> None:
+    from hydra import compose, initialize_config_module
+
+    from fesrl.experiment import sac_config
+
+    with initialize_config_module(config_module="fesrl.configs", version_base="1.3"):
+        config = sac_config(compose("config", overrides))
+    assert (config.observation_input, config.error_input, config.gru_episodes_per_epoch) == expected

@@ -135,3 +135,23 @@ def test_episode_replay_state_dict_round_trip() -> None:
         for x, y in zip(a, b, strict=True):
             assert x.dtype == y.dtype
             np.testing.assert_array_equal(x, y)
+
+
+def test_error_feature_of_hindsight_rows_uses_the_relabelled_target() -> None:
+    spec = cycling_task()
+    scaler = ObservationScaler(spec)
+    episode = random_episode(spec, 12, 6, 4)
+    reps = identity_reps(scaler, [episode])
+    buffer = build_flat_buffer([episode], lambda eps: reps, scaler, her=True, error_input=True)
+    t = buffer.transitions
+    cadence = episode.obs[:, spec.tracked_index]
+    np.testing.assert_array_equal(t.tracked, np.tile(cadence[:-1], 2))
+    np.testing.assert_array_equal(t.next_tracked, np.tile(cadence[1:], 2))
+    real, hindsight = slice(0, 12), slice(12, 24)
+    gain = 4.0 * spec.error_scale
+    expected_real = np.tanh((episode.obs[:-1, spec.target_index] - cadence[:-1]) / gain)
+    expected_hindsight = np.tanh((cadence[1:] - cadence[:-1]) / gain)  # target := the cadence reached next
+    np.testing.assert_allclose(buffer.obs[real, -1].numpy(), expected_real, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(buffer.obs[hindsight, -1].numpy(), expected_hindsight, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(buffer.obs[:, -2].numpy(), scaler.target_norm(t.targets))
+    assert buffer.obs.shape[1] == scaler.feature_dim + 2 == buffer.next_obs.shape[1]

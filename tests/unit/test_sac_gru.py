@@ -11,6 +11,7 @@ import pytest
 import torch
 
 from fesrl.control.base import Controller, Transition
+from fesrl.control.replay import FlatBuffer, flatten_episodes
 from fesrl.control.sac_gru import CheckpointError, SACGRUAgent, SACGRUConfig
 from fesrl.envs.tasks import arm_task, cycling_task, reward_terms
 
@@ -132,9 +133,15 @@ def test_config_rejects_bad_values() -> None:
         SACGRUConfig(gamma=1.0)
 
 
-def test_acting_agrees_with_re_encoding_the_stored_episode_with_gated_actions() -> None:
-    # The GRU must read the *applied* action (here halved by a "gate"), online and when re-encoding.
-    agent = SACGRUAgent(SPEC, 1, TINY)
+@pytest.mark.parametrize(("observation_input", "error_input"), [(False, False), (True, False), (True, True)])
+def test_acting_agrees_with_re_encoding_the_stored_episode_with_gated_actions(
+    observation_input: bool, error_input: bool
+) -> None:
+    # The GRU must read the *applied* action (here halved by a "gate"), online and when re-encoding; with
+    # observation_input / error_input the networks also see the normalised measurement / the error feature, in
+    # both paths alike.
+    config = dataclasses.replace(TINY, observation_input=observation_input, error_input=error_input)
+    agent = SACGRUAgent(SPEC, 1, config)
     plant = FatiguingPlant(np.random.default_rng(0), 20)
     obs = plant.reset()
     agent.reset(obs)
@@ -148,9 +155,21 @@ def test_acting_agrees_with_re_encoding_the_stored_episode_with_gated_actions() 
     episode = agent.replay.episodes[-1]
     np.testing.assert_allclose(episode.actions, 0.5 * np.array(acted), rtol=1e-6)
     z = torch.from_numpy(agent.state_rep.encode([episode])[0][:-1])
+    if observation_input:
+        z = torch.cat([z, torch.from_numpy(agent.scaler.features(episode.obs[:-1]))], dim=1)
+    assert torch.equal(torch.from_numpy(agent._encode([episode])[0][:-1]), z)
+    flat = flatten_episodes([episode], agent._encode([episode]), SPEC, her=False)
+    buffer = FlatBuffer(flat, agent.scaler, error_input)
     target = torch.from_numpy(agent.scaler.target_norm(episode.obs[:-1, SPEC.target_index]))[:, None]
+    goal = [target]
+    if error_input:
+        error_deg = episode.obs[:-1, SPEC.target_index] - episode.obs[:-1, SPEC.tracked_index]
+        goal.append(torch.from_numpy(np.tanh(error_deg / (4.0 * SPEC.error_scale)).astype(np.float32))[:, None])
+    net_input = torch.cat([z, *goal], dim=1)
+    assert agent.nets.actor.trunk[0].in_features == net_input.shape[1]
+    torch.testing.assert_close(buffer.obs, net_input)
     with torch.no_grad():
-        recomputed = agent.nets.actor.deterministic(torch.cat([z, target], dim=1)).numpy()
+        recomputed = agent.nets.actor.deterministic(net_input).numpy()
     np.testing.assert_allclose(recomputed, np.array(acted), atol=1e-5)
 
 

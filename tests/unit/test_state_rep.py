@@ -124,3 +124,17 @@ def test_training_is_reproducible_and_handles_empty_input() -> None:
     assert all(torch.equal(a, b) for a, b in zip(trained(), trained(), strict=True))
     assert StateRepresentation(SPEC, channels=1).train([], epochs=3, bptt_steps=10, batch_episodes=2) == {}
     assert StateRepresentation(SPEC, channels=1).encode([]) == []
+
+
+def test_episodes_per_epoch_bounds_the_training_work() -> None:
+    # 3 episodes of 40 steps in windows of 15: 3 Adam steps per episode and epoch.
+    episodes = [fatiguing_episode(np.random.default_rng(s), 40) for s in range(3)]
+
+    def adam_steps(episodes_per_epoch: int | None) -> int:
+        rep = StateRepresentation(SPEC, channels=1, hidden_size=6)
+        rep.train(episodes, epochs=2, bptt_steps=15, batch_episodes=1, episodes_per_epoch=episodes_per_epoch)
+        return int(next(iter(rep.optimiser.state.values()))["step"])
+
+    assert adam_steps(None) == 2 * 3 * 3
+    assert adam_steps(1) == 2 * 1 * 3
+    assert adam_steps(10) == 2 * 3 * 3

@@ -21,4 +21,8 @@ agent:                      # fesrl.control.sac_gru.SACGRUConfig
   gru_batch_episodes: 16
   her: true
   use_gru: true
+  # The next three default to the scenario's `agent:` block (cycling sets them), else to the paper's agent.
+  observation_input: ${oc.select:scenario.agent.observation_input,false}  # policy/critics also see s[t]
+  error_input: ${oc.select:scenario.agent.error_input,false}  # ... and tanh((target - measured) / 8)
+  gru_episodes_per_epoch: ${oc.select:scenario.agent.gru_episodes_per_epoch,null}  # null: every stored episode
   warmup_episodes: 2

@@ -7,3 +7,7 @@ env:
   error_scale: 2.0           # RPM of cadence error that cost one reward unit
   stimulation_change_weight: 2.0  # reward cost on mean|a[t]-a[t-1]|; 0 is the paper's reward (the env's default)
 test_trajectories: [cadence_steps]
+agent:                       # SAC settings this scenario needs (controller.agent.* reads them; the CLI still wins)
+  observation_input: true    # the muscle pattern depends on the crank angle: the policy sees it, not only the GRU
+  error_input: true          # cadence error at the reward's gain: without it the policy compresses 30-45 RPM targets
+  gru_episodes_per_epoch: 16 # GRU work per learning phase stays flat as the buffer grows (~1.5 s, not ~9 s at 100 eps)
