@@ -22,6 +22,7 @@ from fesrl.control.rollout import rmse  # one definition, shared with tuning and
 
 __all__ = [
     "episode_metrics",
+    "error_split",
     "final_force_percent",
     "group_force_percent",
     "hold_segments",
@@ -44,6 +45,10 @@ SETTLING_BAND = 2.0
 """Absolute settling band (deg or RPM): settled once ``|error|`` stays within ``max(this, 5 % of the step)``."""
 SETTLING_BAND_FRACTION = 0.05
 """Relative settling band, as a fraction of the step size."""
+SLOW_ERROR_WINDOW_S = 1.5
+"""Window of the centred moving average that splits the tracking error into a slow part and a ripple (s): one
+crank revolution at 40 RPM, the middle of the cycling test's 30-45 RPM; for the arm, well above its ~0.3 s
+response time."""
 SETTLING_MIN_S = 1.0
 """A step counts as settled only if it then stays in the band for at least this long (s) before the hold ends: a
 limit cycle that happens to cross the band on the hold's last samples has not settled."""
@@ -167,6 +172,26 @@ def settling_times(
 _TIME_TOLERANCE_S = 1e-9
 
 
+def error_split(measured: np.ndarray, target: np.ndarray, window_samples: int) -> tuple[float, float]:
+    """RMS of the slow error and of the ripple (unit).
+
+    The slow error is the centred moving average of ``measured - target`` over ``window_samples`` samples (shorter
+    at the ends, never zero-padded); the ripple is the error minus it. For cycling the slow part is how well the
+    mean cadence is held, the ripple the speed variation within each revolution.
+
+    Args:
+        measured: tracked quantity, ``(T,)``.
+        target: its target, ``(T,)``.
+        window_samples: moving-average window, samples (>= 1).
+    """
+    if window_samples < 1:
+        raise ValueError(f"window_samples must be >= 1, got {window_samples}")
+    error = np.asarray(measured, dtype=np.float64) - np.asarray(target, dtype=np.float64)
+    kernel = np.ones(min(window_samples, max(len(error), 1)))  # "same" returns the longer of the two
+    slow = np.convolve(error, kernel, mode="same") / np.convolve(np.ones_like(error), kernel, mode="same")
+    return float(np.sqrt(np.mean(slow**2))), float(np.sqrt(np.mean((error - slow) ** 2)))
+
+
 def _channels(stimulation: np.ndarray) -> np.ndarray:
     return np.asarray(stimulation, dtype=np.float64).reshape(len(stimulation), -1)
 
@@ -231,7 +256,9 @@ def episode_metrics(
     Always: ``rmse``, ``mae``, ``max_overshoot``, ``overshoot_count`` (steps overshooting by more than
     ``OVERSHOOT_COUNT_THRESHOLD``), ``target_step_count``, ``stimulation_total_variation``, ``stimulation_rms``.
     With ``time_s``: ``settling_time_mean_s``, ``settling_time_max_s`` (over target steps; an unsettled step counts
-    with its hold's duration, see ``settling_times``; None when the target never steps) and ``unsettled_steps``.
+    with its hold's duration, see ``settling_times``; None when the target never steps), ``unsettled_steps``, and
+    the error split at ``SLOW_ERROR_WINDOW_S`` (``error_split``): ``slow_error_rms`` and ``ripple_rms``, with
+    ``mean_error`` (signed, measured - target).
     With ``dt_s``: ``stimulation_energy`` (intensity^2 s). With ``force_percent`` ``(T, C)``:
     ``final_force_percent`` by channel.
 
@@ -260,6 +287,10 @@ def episode_metrics(
         metrics["settling_time_mean_s"] = _mean_or_none(seconds)
         metrics["settling_time_max_s"] = max(seconds, default=None)
         metrics["unsettled_steps"] = sum(not settled for _, settled in settling)
+        period_s = float(np.median(np.diff(time_s))) if len(time_s) > 1 else SLOW_ERROR_WINDOW_S
+        window = max(1, round(SLOW_ERROR_WINDOW_S / period_s))
+        metrics["slow_error_rms"], metrics["ripple_rms"] = error_split(measured, target, window)
+        metrics["mean_error"] = float(np.mean(np.subtract(measured, target, dtype=np.float64)))
     if dt_s is not None:
         metrics["stimulation_energy"] = stimulation_energy(stimulation, dt_s)
     if force_percent is not None:

@@ -23,7 +23,7 @@ import numpy as np
 
 from fesrl.atomic_io import write_atomic
 from fesrl.config import ConfigError
-from fesrl.eval.metrics import OVERSHOOT_COUNT_THRESHOLD, group_force_percent, rmse
+from fesrl.eval.metrics import OVERSHOOT_COUNT_THRESHOLD, SLOW_ERROR_WINDOW_S, group_force_percent, rmse
 from fesrl.eval.plots import TrackingPanel, comparison_figure, training_curves_figure
 from fesrl.eval.runs import PID_SHIPPED, PID_TUNED, Collection, Evaluation, collect
 from fesrl.eval.stats import mean_std, paired_test
@@ -31,6 +31,9 @@ from fesrl.eval.stats import mean_std, paired_test
 METRIC_ROWS: tuple[tuple[str, str, str], ...] = (
     ("rmse", "RMSE", "{unit}"),
     ("mae", "MAE", "{unit}"),
+    ("mean_error", "mean error (measured - target)", "{unit}"),
+    ("slow_error_rms", f"slow error RMS ({SLOW_ERROR_WINDOW_S:g} s moving average)", "{unit}"),
+    ("ripple_rms", "ripple RMS (error - slow error)", "{unit}"),
     ("max_overshoot", "max overshoot", "{unit}"),
     ("overshoot_count", f"overshoots > {OVERSHOOT_COUNT_THRESHOLD:g} {{unit}}", "count"),
     ("settling_time_mean_s", "settling time, mean over steps", "s"),

@@ -7,6 +7,7 @@ import pytest
 
 from fesrl.eval.metrics import (
     episode_metrics,
+    error_split,
     final_force_percent,
     group_force_percent,
     hold_segments,
@@ -111,6 +112,7 @@ def test_episode_metrics_summary() -> None:
     )  # fmt: skip
     assert full["settling_time_mean_s"] is None and full["settling_time_max_s"] is None  # no step: undefined
     assert full["unsettled_steps"] == 0
+    assert full["slow_error_rms"] == 0.0 and full["ripple_rms"] == 0.0 and full["mean_error"] == 0.0
     assert full["stimulation_energy"] == pytest.approx(0.055)
     assert full["final_force_percent"] == {"a": 97.0, "b": 96.0}
 
@@ -123,3 +125,19 @@ def test_episode_metrics_count_overshoots_above_the_threshold() -> None:
     assert m["target_step_count"] == 2 and m["overshoot_count"] == 1 and m["max_overshoot"] == pytest.approx(6.0)
     # settling (band 2.5 for 50-unit steps): rise settles at index 7 (2 s), fall at index 11 (1 s)
     assert m["settling_time_mean_s"] == pytest.approx(1.5) and m["settling_time_max_s"] == pytest.approx(2.0)
+
+
+def test_error_split_separates_an_offset_from_a_ripple_of_one_window() -> None:
+    # 20 samples per period, window of one period: the moving average removes the sine, keeps the offset.
+    t = np.arange(2000)
+    target = np.full(2000, 40.0)
+    measured = target - 3.0 + 4.0 * np.sin(2 * np.pi * t / 20)
+    slow, ripple = error_split(measured, target, 20)
+    assert slow == pytest.approx(3.0, abs=0.02)  # ends: a partial window sees part of a period
+    assert ripple == pytest.approx(4.0 / np.sqrt(2), rel=0.02)
+    assert error_split(measured, target, 1) == (pytest.approx(float(np.sqrt(np.mean((measured - 40) ** 2)))), 0.0)
+    with pytest.raises(ValueError, match="window_samples"):
+        error_split(measured, target, 0)
+    summary = episode_metrics(measured, target, np.zeros((2000, 1)), time_s=t * 0.075)  # 1.5 s = 20 samples
+    assert (summary["slow_error_rms"], summary["ripple_rms"]) == (slow, ripple)
+    assert summary["mean_error"] == pytest.approx(-3.0, abs=0.01)
