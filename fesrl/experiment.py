@@ -7,11 +7,13 @@ episode under ``episodes/``, controller files, and a tracking figure (PNG and SV
 from __future__ import annotations
 
 import json
+import shutil
 import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import yaml
 from omegaconf import DictConfig, OmegaConf
 from tqdm import tqdm
 
@@ -277,6 +279,8 @@ def check(cfg: DictConfig) -> None:
     from fesrl.real_session import check_real, check_simulated_stimulator
 
     check_common(cfg)
+    if cfg.resume is not None:
+        check_resume(cfg, Path(str(cfg.resume)))
     if cfg.scenario.name == "real":
         check_real(cfg)
     else:
@@ -288,9 +292,27 @@ def check(cfg: DictConfig) -> None:
         sac_config(cfg)
         if cfg.command == "eval":
             require_file(cfg, "controller.checkpoint", optional=False)
-    if cfg.resume is not None and not Path(str(cfg.resume), "checkpoints", "latest.pt").is_file():
-        raise ConfigError(f"resume={cfg.resume}: no checkpoints/latest.pt in that run directory")
     evaluation_trajectories(cfg)
+
+
+RESUME_MUST_MATCH = ("seed", "scenario.name", "controller.name")
+"""Settings a resumed run must share with the run it continues (the seed fixes the training trajectories)."""
+
+
+def check_resume(cfg: DictConfig, resumed: Path) -> None:
+    """``resume=<run dir>``: a SAC run with a checkpoint, continued by ``train`` or ``run`` with the same seed."""
+    if cfg.command not in ("train", "run"):
+        raise ConfigError(f"resume={resumed}: only `fesrl train` and `fesrl run` continue a run, not {cfg.command}")
+    if not (resumed / "checkpoints" / "latest.pt").is_file():
+        raise ConfigError(f"resume={resumed}: no checkpoints/latest.pt in that run directory")
+    try:
+        previous = OmegaConf.load(resumed / "config.yaml")
+    except (OSError, ValueError, yaml.YAMLError):
+        return  # no readable config: the checkpoint's own checks (task, channels) still apply
+    for key in RESUME_MUST_MATCH:
+        before, now = OmegaConf.select(previous, key), OmegaConf.select(cfg, key)
+        if before is not None and before != now:
+            raise ConfigError(f"resume={resumed} ran with {key}={before}, this command has {key}={now}")
 
 
 def command_eval(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
@@ -488,8 +510,18 @@ COMMANDS = {"run": command_run, "train": command_train, "eval": command_eval, "t
 
 
 def execute(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
-    """Run ``cfg.command`` in ``run_dir`` after writing the resolved config there."""
+    """Run ``cfg.command`` in ``run_dir`` after writing the resolved config there.
+
+    With ``resume=<run dir>`` the command works in that directory instead; its previous ``config.yaml`` is kept as
+    ``config_history/<n>.yaml``.
+    """
     check(cfg)
+    if cfg.resume is not None:  # train on, evaluate and log in the run directory being continued
+        run_dir = Path(str(cfg.resume))
+        history = run_dir / "config_history"
+        history.mkdir(exist_ok=True)
+        if (run_dir / "config.yaml").is_file():
+            shutil.copy2(run_dir / "config.yaml", history / f"{len(list(history.iterdir()))}.yaml")
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
     if cfg.scenario.name == "real":

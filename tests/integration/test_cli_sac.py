@@ -61,6 +61,31 @@ def test_resume_reaches_the_same_weights_as_an_uninterrupted_run(tmp_path: Path)
     assert all(torch.equal(a[k], b[k]) for k in a)
 
 
+def test_run_resume_trains_on_and_evaluates_in_the_resumed_directory(tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    short = ["scenario=horizontal", "task.trajectory=" + str(write_trajectory(tmp_path / "t.csv")), *TINY]
+    assert fesrl("run", "controller.train.episodes=1", *short, f"hydra.run.dir={run}", cwd=tmp_path).returncode == 0
+    result = fesrl("run", "controller.train.episodes=2", *short, "seed=1", f"resume={run}", cwd=tmp_path)
+    assert result.returncode == 2 and "ran with seed=0, this command has seed=1" in result.stderr
+    result = fesrl("eval", "controller=sac_gru", *short, f"resume={run}", cwd=tmp_path)
+    assert result.returncode == 2 and "not eval" in result.stderr
+    result = fesrl("run", "controller.train.episodes=2", *short, f"resume={run}",
+                   f"hydra.run.dir={tmp_path / 'elsewhere'}", cwd=tmp_path)  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    metrics = json.loads((run / "metrics.json").read_text())
+    assert [row["episode"] for row in metrics["train"]["history"]] == [0, 1]
+    assert metrics["command"] == "run" and metrics["eval"]["t"]["rmse"] > 0
+    assert (run / "episodes" / "train_0001.mcap").is_file() and (run / "config_history" / "0.yaml").is_file()
+    assert "episodes: 1" in (run / "config_history" / "0.yaml").read_text()
+    assert "episodes: 2" in (run / "config.yaml").read_text()
+
+
+def write_trajectory(path: Path) -> Path:
+    """A 3 s user trajectory, so that each evaluation is short."""
+    path.write_text("time_s,target\n0,40\n1.5,60\n3,60\n")
+    return path
+
+
 def test_mismatched_or_broken_checkpoint_is_one_line_exit_2(tmp_path: Path) -> None:
     run = tmp_path / "run"
     assert fesrl("train", "controller=sac_gru", "controller.train.episodes=1", *TINY, f"hydra.run.dir={run}",
