@@ -22,6 +22,7 @@ from typing import NamedTuple
 import numpy as np
 import torch
 
+from fesrl.control.action_pattern import ActionMask
 from fesrl.control.sac import SACBatch
 from fesrl.control.state_rep import ObservationScaler
 from fesrl.envs.tasks import TaskSpec, reward_terms
@@ -102,6 +103,8 @@ class FlatTransitions(NamedTuple):
         hindsight: True for relabelled copies, bool ``(N,)``.
         tracked: tracked value measured at step ``t`` (physical unit), float32 ``(N,)``.
         next_tracked: tracked value at step ``t + 1``, float32 ``(N,)``.
+        masks: action mask at step ``t`` (1 where a channel may be stimulated), float32 ``(N, channels)``.
+        next_masks: action mask at step ``t + 1``, float32 ``(N, channels)``.
     """
 
     reps: np.ndarray
@@ -114,6 +117,8 @@ class FlatTransitions(NamedTuple):
     hindsight: np.ndarray
     tracked: np.ndarray
     next_tracked: np.ndarray
+    masks: np.ndarray
+    next_masks: np.ndarray
 
 
 def hindsight_targets(episode: Episode, spec: TaskSpec) -> tuple[np.ndarray, np.ndarray]:
@@ -131,6 +136,7 @@ def flatten_episodes(
     reps: Sequence[np.ndarray],
     spec: TaskSpec,
     her: bool,
+    action_mask: ActionMask | None = None,
 ) -> FlatTransitions:
     """Real transitions of every episode, then (if ``her``) one hindsight copy of each.
 
@@ -139,6 +145,8 @@ def flatten_episodes(
         reps: per episode, the representation of every observation, ``(T_i + 1, rep_dim)``.
         spec: the task (indices and the reward).
         her: add hindsight copies.
+        action_mask: the agent's action pattern (masks of ones without one); a hindsight copy keeps its step's
+            masks, which depend on the measurement only.
 
     Returns:
         The flat transitions, real rows first.
@@ -149,6 +157,10 @@ def flatten_episodes(
             raise ValueError(f"{len(rep)} representations for {len(episode.obs)} observations")
         target = episode.obs[:, spec.target_index].astype(np.float32)
         tracked = episode.obs[:, spec.tracked_index].astype(np.float32)
+        if action_mask is None:
+            masks = np.ones((len(episode.obs), episode.actions.shape[1]), dtype=np.float32)
+        else:
+            masks = action_mask(episode.obs)
         parts.append(
             FlatTransitions(
                 reps=rep[:-1],
@@ -161,6 +173,8 @@ def flatten_episodes(
                 hindsight=np.zeros(episode.num_steps, dtype=bool),
                 tracked=tracked[:-1],
                 next_tracked=tracked[1:],
+                masks=masks[:-1],
+                next_masks=masks[1:],
             )
         )
     if her:
@@ -219,6 +233,8 @@ class FlatBuffer:
         self.actions = torch.from_numpy(np.ascontiguousarray(transitions.actions, dtype=np.float32))
         self.rewards = torch.from_numpy(transitions.rewards)
         self.dones = torch.from_numpy(transitions.dones)
+        self.masks = torch.from_numpy(np.ascontiguousarray(transitions.masks, dtype=np.float32))
+        self.next_masks = torch.from_numpy(np.ascontiguousarray(transitions.next_masks, dtype=np.float32))
 
     def __len__(self) -> int:
         return len(self.rewards)
@@ -227,8 +243,9 @@ class FlatBuffer:
         """``batch_size`` rows drawn uniformly with replacement."""
         index = torch.randint(len(self), (batch_size,), generator=generator)
         return SACBatch(
-            self.obs[index], self.actions[index], self.rewards[index], self.next_obs[index], self.dones[index]
-        )
+            self.obs[index], self.actions[index], self.rewards[index], self.next_obs[index], self.dones[index],
+            self.masks[index], self.next_masks[index],
+        )  # fmt: skip
 
 
 Encoder = Callable[[Sequence[Episode]], list[np.ndarray]]
@@ -236,7 +253,13 @@ Encoder = Callable[[Sequence[Episode]], list[np.ndarray]]
 
 
 def build_flat_buffer(
-    episodes: Sequence[Episode], encode: Encoder, scaler: ObservationScaler, her: bool, error_input: bool = False
+    episodes: Sequence[Episode],
+    encode: Encoder,
+    scaler: ObservationScaler,
+    her: bool,
+    error_input: bool = False,
+    action_mask: ActionMask | None = None,
 ) -> FlatBuffer:
     """Re-encode ``episodes`` with ``encode`` and build the temporary buffer (with hindsight copies if ``her``)."""
-    return FlatBuffer(flatten_episodes(episodes, encode(episodes), scaler.spec, her), scaler, error_input)
+    flat = flatten_episodes(episodes, encode(episodes), scaler.spec, her, action_mask)
+    return FlatBuffer(flat, scaler, error_input)

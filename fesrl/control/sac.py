@@ -39,6 +39,9 @@ class SACBatch(NamedTuple):
         rewards: shape ``(batch,)``.
         next_obs: inputs after the step, shape ``(batch, obs_dim)``.
         dones: 1.0 where the step ended in a terminal state (no bootstrap), else 0.0, shape ``(batch,)``.
+        masks: action pattern at ``obs`` (``fesrl.control.action_pattern``): the policy's intensities are
+            multiplied by it before the critics see them, shape ``(batch, channels)``; None: no pattern.
+        next_masks: the same at ``next_obs``.
     """
 
     obs: torch.Tensor
@@ -46,6 +49,8 @@ class SACBatch(NamedTuple):
     rewards: torch.Tensor
     next_obs: torch.Tensor
     dones: torch.Tensor
+    masks: torch.Tensor | None = None
+    next_masks: torch.Tensor | None = None
 
 
 def relu_trunk(in_dim: int, hidden_sizes: tuple[int, ...]) -> nn.Sequential:
@@ -258,6 +263,8 @@ def sac_update(
 
     with torch.no_grad():
         next_actions, next_log_prob = nets.actor.sample(batch.next_obs, generator)
+        if batch.next_masks is not None:
+            next_actions = next_actions * batch.next_masks
         next_q = torch.min(nets.qf1_target(batch.next_obs, next_actions), nets.qf2_target(batch.next_obs, next_actions))
         soft_next_v = next_q - alpha * next_log_prob
         q_target = batch.rewards + config.gamma * (1.0 - batch.dones) * soft_next_v
@@ -275,6 +282,8 @@ def sac_update(
     nets.qf1.requires_grad_(False)
     nets.qf2.requires_grad_(False)
     actions, log_prob = nets.actor.sample(batch.obs, generator)
+    if batch.masks is not None:
+        actions = actions * batch.masks
     q_pi = torch.min(nets.qf1(batch.obs, actions), nets.qf2(batch.obs, actions))
     actor_loss = (alpha * log_prob - q_pi).mean()
     optimisers.actor.zero_grad(set_to_none=True)

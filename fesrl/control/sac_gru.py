@@ -18,6 +18,7 @@ import numpy as np
 import torch
 
 from fesrl.atomic_io import write_atomic
+from fesrl.control.action_pattern import action_mask
 from fesrl.control.base import Transition
 from fesrl.control.replay import Episode, EpisodeReplay, build_flat_buffer, goal_features
 from fesrl.control.sac import SACNets, SACOptimisers, SACUpdateConfig, sac_update
@@ -48,6 +49,10 @@ class SACGRUConfig:
     """Discount factor per control step."""
     tau: float = 0.005
     """Polyak factor of the target critics."""
+    target_entropy_per_channel: float = -1.0
+    """Entropy the temperature tuning holds, per channel (nats; SAC's usual ``-action_dim`` in all). Lower lets the
+    policy switch a channel fully off: a channel held near 0 intensity has a very negative entropy (about -4 at
+    0.7 %), so at -1 per channel the tuning keeps every muscle slightly on, which brakes the crank in cycling."""
     batch_size: int = 256
     """Transitions per SAC update."""
     updates_per_episode: int = 1000
@@ -77,6 +82,11 @@ class SACGRUConfig:
     """True: the networks also see the tracking error at a fixed gain
     (:meth:`~fesrl.control.state_rep.ObservationScaler.error_feature`), recomputed for hindsight copies. Ours: the
     target and measurement, each normalised over its whole range, resolve a few RPM of error only weakly."""
+    action_pattern: str | None = None
+    """A state-dependent on/off mask on the policy's intensities (:mod:`fesrl.control.action_pattern`):
+    ``cycling_selection``, the PID's crank-angle muscle-selection windows; None: every channel free (the paper)."""
+    action_pattern_lookahead_s: float = 0.025
+    """The pattern is read this far ahead along the crank (s): half the 0.05 s cycling control period, as the PID."""
     gru_episodes_per_epoch: int | None = None
     """At most this many stored episodes (drawn at random) per GRU epoch; None: all of them. Bounds the learning
     phase's GRU cost, which otherwise grows with the buffer (18 ms per 1800-step episode and epoch, measured)."""
@@ -90,6 +100,8 @@ class SACGRUConfig:
         for name in positive:
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+        if not np.isfinite(self.target_entropy_per_channel):
+            raise ValueError(f"target_entropy_per_channel must be finite, got {self.target_entropy_per_channel}")
         if self.gru_episodes_per_epoch is not None and self.gru_episodes_per_epoch <= 0:
             raise ValueError(f"gru_episodes_per_epoch must be > 0 or None, got {self.gru_episodes_per_epoch}")
         for name in ("updates_per_episode", "gru_epochs", "warmup_episodes"):
@@ -132,7 +144,11 @@ class SACGRUAgent:
             goal_dim = 2 if config.error_input else 1
             self.nets = SACNets.build(rep_dim + goal_dim, channels, config.hidden_sizes, config.initial_alpha)
         self.optimisers = SACOptimisers.build(self.nets, config.lr, config.alpha_lr)
-        self.update_config = SACUpdateConfig(config.gamma, config.tau, target_entropy=-float(channels))
+        target_entropy = channels * config.target_entropy_per_channel
+        self.update_config = SACUpdateConfig(config.gamma, config.tau, target_entropy=target_entropy)
+        self.action_mask = None
+        if config.action_pattern is not None:
+            self.action_mask = action_mask(config.action_pattern, task, channels, config.action_pattern_lookahead_s)
         self.replay = EpisodeReplay(config.buffer_capacity_steps)
         self.episodes_done = 0
         self.updates_done = 0
@@ -192,7 +208,8 @@ class SACGRUAgent:
         """Normalised intensity per channel in [0, 1], float64 ``(channels,)``.
 
         During the first ``warmup_episodes`` episodes, ``explore`` draws uniform random actions; later it samples
-        the policy; otherwise the policy's mean ``sigmoid(mu)`` is applied.
+        the policy; otherwise the policy's mean ``sigmoid(mu)`` is applied. With an ``action_pattern`` the
+        intensities are then multiplied by its mask at ``obs``.
         """
         obs = self._check_obs(obs)
         policy_input, features = self._policy_input(obs)
@@ -204,6 +221,8 @@ class SACGRUAgent:
                     action = self.nets.actor.sample(policy_input, self.torch_rng)[0][0]
                 else:
                     action = self.nets.actor.deterministic(policy_input)[0]
+        if self.action_mask is not None:
+            action = action * torch.from_numpy(self.action_mask(obs))
         self._pending = (features, action)
         return action.numpy().astype(np.float64).clip(0.0, 1.0)
 
@@ -249,7 +268,8 @@ class SACGRUAgent:
                 episodes, c.gru_epochs, c.gru_bptt_steps, c.gru_batch_episodes, self.torch_rng,
                 episodes_per_epoch=c.gru_episodes_per_epoch,
             )  # fmt: skip
-        buffer = build_flat_buffer(episodes, self._encode, self.scaler, self.config.her, self.config.error_input)
+        c = self.config
+        buffer = build_flat_buffer(episodes, self._encode, self.scaler, c.her, c.error_input, self.action_mask)
         metrics["charts/buffer_transitions"] = float(len(buffer))
         if len(buffer) >= self.config.batch_size and self.config.updates_per_episode > 0:
             update_start = time.perf_counter()

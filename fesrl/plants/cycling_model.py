@@ -209,27 +209,28 @@ def set_pose_at_crank_angle(
     mujoco.mj_forward(model, data)
 
 
-def muscle_selection_pattern(crank_angle_deg: float, cadence_rpm: float = 0.0) -> np.ndarray:
+def muscle_selection_pattern(crank_angle_deg: float | np.ndarray, cadence_rpm: float | np.ndarray = 0.0) -> np.ndarray:
     """de Sousa et al.'s (2016) on/off stimulation pattern at a crank angle.
 
     Right leg: quadriceps (rectus femoris) 300 -> 40 deg, gluteus maximus 30 -> 100 deg, hamstrings 70 -> 170 deg;
     left leg the same plus 180 deg. Every window starts and ends ``30 deg * omega / (500 deg/s)`` earlier.
 
     Args:
-        crank_angle_deg: crank angle (deg), any real number.
-        cadence_rpm: cadence (RPM), positive forward; sets the phase advance.
+        crank_angle_deg: crank angle (deg), any real number, or an array of them.
+        cadence_rpm: cadence (RPM), positive forward; sets the phase advance; broadcasts with the angle.
 
     Returns:
-        shape (6,), in ``CHANNEL_NAMES`` order: 1.0 inside a window (start included, end excluded), else 0.0.
+        shape ``(..., 6)`` (``(6,)`` for scalars), in ``CHANNEL_NAMES`` order: 1.0 inside a window (start included,
+        end excluded), else 0.0.
     """
-    omega_deg_s = cadence_rpm * 6.0
-    advance_deg = PHASE_ADVANCE_DEG * omega_deg_s / PHASE_ADVANCE_REF_DEG_S
-    pattern = np.zeros(len(CHANNEL_NAMES))
+    angle, cadence = np.broadcast_arrays(np.asarray(crank_angle_deg, np.float64), np.asarray(cadence_rpm, np.float64))
+    advance_deg = PHASE_ADVANCE_DEG * cadence * 6.0 / PHASE_ADVANCE_REF_DEG_S
+    pattern = np.zeros((*angle.shape, len(CHANNEL_NAMES)))
     for i, channel in enumerate(CHANNEL_NAMES):
         muscle, side = channel.rsplit("_", 1)
         start, end = RIGHT_WINDOWS_DEG[muscle]
         offset = LEFT_OFFSET_DEG if side == "l" else 0.0
         width = (end - start) % 360.0
-        into_window = (crank_angle_deg - (start + offset - advance_deg)) % 360.0
-        pattern[i] = 1.0 if into_window < width else 0.0
+        into_window = (angle - (start + offset - advance_deg)) % 360.0
+        pattern[..., i] = into_window < width
     return pattern

@@ -153,3 +153,14 @@ def test_constraints_and_joint_limits_hold_every_step(rides: dict[float, dict[st
         # Knee flexion over a revolution: about 44 to 114 deg in de Sousa's model (cycling.md); ours has a pin knee.
         assert 40.0 < -ride["knee_max_deg"] < 50.0
         assert 108.0 < -ride["knee_min_deg"] < 118.0
+
+
+def test_selection_pattern_broadcasts_over_arrays() -> None:
+    angles = np.arange(-90.0, 450.0, 3.7)
+    cadences = np.linspace(0.0, 80.0, len(angles))
+    batch = cm.muscle_selection_pattern(angles, cadences)
+    assert batch.shape == (len(angles), 6)
+    pairs = zip(angles, cadences, strict=True)
+    expected = np.stack([cm.muscle_selection_pattern(float(a), float(c)) for a, c in pairs])
+    np.testing.assert_array_equal(batch, expected)
+    assert cm.muscle_selection_pattern(angles[:, None], 40.0).shape == (len(angles), 1, 6)

@@ -140,3 +140,20 @@ def test_sac_learns_a_one_step_bandit() -> None:
         sac_update(nets, optimisers, batch, config, g)
     with torch.no_grad():
         assert nets.actor.deterministic(torch.zeros(1, 1)).item() == pytest.approx(0.7, abs=0.05)
+
+
+def test_masks_of_ones_change_nothing_and_masks_reach_the_critics() -> None:
+    def updated(masks: torch.Tensor | None) -> list[torch.Tensor]:
+        torch.manual_seed(0)
+        nets = SACNets.build(obs_dim=4, channels=3, hidden_sizes=(16, 16))
+        optimisers = SACOptimisers.build(nets, lr=1e-3, alpha_lr=1e-3)
+        batch = make_batch(4, 3, 32, seed=1)._replace(masks=masks, next_masks=masks)
+        for _ in range(3):
+            sac_update(nets, optimisers, batch, SACUpdateConfig(), torch.Generator().manual_seed(2))
+        return [p.detach().clone() for net in (nets.actor, nets.qf1, nets.qf2) for p in net.parameters()]
+
+    plain, ones = updated(None), updated(torch.ones(32, 3))
+    assert all(torch.equal(a, b) for a, b in zip(plain, ones, strict=True))
+    half = torch.ones(32, 3)
+    half[:, 1] = 0.0
+    assert not all(torch.equal(a, b) for a, b in zip(plain, updated(half), strict=True))

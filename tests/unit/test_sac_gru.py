@@ -131,6 +131,16 @@ def test_config_rejects_bad_values() -> None:
         SACGRUConfig(batch_size=0)
     with pytest.raises(ValueError, match="gamma"):
         SACGRUConfig(gamma=1.0)
+    with pytest.raises(ValueError, match="target_entropy_per_channel"):
+        SACGRUConfig(target_entropy_per_channel=float("nan"))
+    with pytest.raises(ValueError, match="gru_episodes_per_epoch"):
+        SACGRUConfig(gru_episodes_per_epoch=0)
+
+
+def test_temperature_tuning_holds_the_configured_entropy_per_channel() -> None:
+    assert SACGRUAgent(cycling_task(), 6, TINY).update_config.target_entropy == -6.0  # SAC's -action_dim
+    agent = SACGRUAgent(cycling_task(), 6, dataclasses.replace(TINY, target_entropy_per_channel=-3.0))
+    assert agent.update_config.target_entropy == -18.0
 
 
 @pytest.mark.parametrize(("observation_input", "error_input"), [(False, False), (True, False), (True, True)])
@@ -297,3 +307,34 @@ def test_short_training_lowers_tracking_error() -> None:
     trained = evaluate(agent)
     # Untrained: ~23 deg; after 6 episodes (~4 s) about 2-3 deg on seeds 0-3.
     assert trained < 0.3 * untrained, (untrained, trained)
+
+
+def test_action_pattern_masks_acting_and_every_stored_transition() -> None:
+    from fesrl.control.action_pattern import action_mask
+    from fesrl.plants.cycling_model import muscle_selection_pattern
+
+    spec = cycling_task()
+    config = dataclasses.replace(TINY, action_pattern="cycling_selection", warmup_episodes=0)
+    agent = SACGRUAgent(spec, 6, config)
+    rng = np.random.default_rng(0)
+    obs = np.array([10.0, 40.0, 40.0], dtype=np.float32)
+    agent.reset(obs)
+    for _ in range(40):
+        action = agent.act(obs, explore=True)
+        ahead = obs[0] + obs[1] * 6.0 * config.action_pattern_lookahead_s  # as the PID reads its pattern
+        mask = muscle_selection_pattern(ahead, obs[1])
+        assert (action[mask == 0] == 0).all() and (action[mask == 1] > 0).all()
+        next_obs = np.array([(obs[0] + rng.uniform(5, 20)) % 360, rng.uniform(20, 50), 40.0], dtype=np.float32)
+        agent.observe(Transition(obs, action, -1.0, next_obs, False, False))
+        obs = next_obs
+    agent.reset(obs)
+    episode = agent.replay.episodes[-1]
+    flat = flatten_episodes([episode], agent._encode([episode]), spec, her=True, action_mask=agent.action_mask)
+    expected = action_mask("cycling_selection", spec, 6, 0.025)(episode.obs[:-1])
+    np.testing.assert_array_equal(flat.masks, np.tile(expected, (2, 1)))
+    assert (flat.actions[flat.masks == 0] == 0).all()
+    assert agent.learn()["charts/sac_updates"] == TINY.updates_per_episode
+    with pytest.raises(ValueError, match="needs the 6-channel cycling task"):
+        SACGRUAgent(SPEC, 1, config)
+    with pytest.raises(ValueError, match="unknown action_pattern"):
+        SACGRUAgent(spec, 6, dataclasses.replace(config, action_pattern="nosuch"))

@@ -21,8 +21,11 @@ agent:                      # fesrl.control.sac_gru.SACGRUConfig
   gru_batch_episodes: 16
   her: true
   use_gru: true
-  # The next three default to the scenario's `agent:` block (cycling sets them), else to the paper's agent.
+  # These default to the scenario's `agent:` block (cycling sets them), else to the paper's agent.
+  target_entropy_per_channel: ${oc.select:scenario.agent.target_entropy_per_channel,-1.0}  # nats per channel
   observation_input: ${oc.select:scenario.agent.observation_input,false}  # policy/critics also see s[t]
   error_input: ${oc.select:scenario.agent.error_input,false}  # ... and tanh((target - measured) / 8)
   gru_episodes_per_epoch: ${oc.select:scenario.agent.gru_episodes_per_epoch,null}  # null: every stored episode
+  action_pattern: ${oc.select:scenario.agent.action_pattern,null}  # cycling_selection: the PID's muscle windows
+  action_pattern_lookahead_s: 0.025  # the pattern is read this far ahead along the crank (s)
   warmup_episodes: 2
