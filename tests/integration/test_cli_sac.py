@@ -106,14 +106,16 @@ def test_mismatched_or_broken_checkpoint_is_one_line_exit_2(tmp_path: Path) -> N
 @pytest.mark.parametrize(
     ("overrides", "expected"),
     [
-        (["scenario=vertical"], (False, False, None)),
-        (["scenario=cycling"], (True, True, 16)),
-        (["scenario=cycling", "controller=sac_mlp"], (True, True, 16)),
-        (["scenario=cycling", "controller.agent.error_input=false"], (True, False, 16)),
+        (["scenario=vertical"], (False, False, None, None, True)),
+        (["scenario=cycling"], (True, True, 16, "cycling_selection", False)),
+        (["scenario=cycling", "controller=sac_mlp"], (True, True, 16, "cycling_selection", False)),
+        (["scenario=cycling", "controller.agent.error_input=false", "controller.agent.her=true"],
+         (True, False, 16, "cycling_selection", True)),
+        (["scenario=cycling", "controller.agent.action_pattern=null"], (True, True, 16, None, False)),
     ],
-)
+)  # fmt: skip
 def test_scenario_agent_block_sets_the_defaults_and_the_command_line_wins(
-    overrides: list[str], expected: tuple[bool, bool, int | None]
+    overrides: list[str], expected: tuple[object, ...]
 ) -> None:
     from hydra import compose, initialize_config_module
 
@@ -121,4 +123,5 @@ def test_scenario_agent_block_sets_the_defaults_and_the_command_line_wins(
 
     with initialize_config_module(config_module="fesrl.configs", version_base="1.3"):
         config = sac_config(compose("config", overrides))
-    assert (config.observation_input, config.error_input, config.gru_episodes_per_epoch) == expected
+    c = config
+    assert (c.observation_input, c.error_input, c.gru_episodes_per_epoch, c.action_pattern, c.her) == expected

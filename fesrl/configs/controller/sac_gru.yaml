@@ -19,9 +19,9 @@ agent:                      # fesrl.control.sac_gru.SACGRUConfig
   gru_lr: 1.0e-3
   gru_bptt_steps: 50
   gru_batch_episodes: 16
-  her: true
   use_gru: true
   # These default to the scenario's `agent:` block (cycling sets them), else to the paper's agent.
+  her: ${oc.select:scenario.agent.her,true}  # hindsight copies (target := value reached)
   target_entropy_per_channel: ${oc.select:scenario.agent.target_entropy_per_channel,-1.0}  # nats per channel
   observation_input: ${oc.select:scenario.agent.observation_input,false}  # policy/critics also see s[t]
   error_input: ${oc.select:scenario.agent.error_input,false}  # ... and tanh((target - measured) / 8)

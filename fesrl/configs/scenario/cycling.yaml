@@ -8,6 +8,9 @@ env:
   stimulation_change_weight: 2.0  # reward cost on mean|a[t]-a[t-1]|; 0 is the paper's reward (the env's default)
 test_trajectories: [cadence_steps]
 agent:                       # SAC settings this scenario needs (controller.agent.* reads them; the CLI still wins)
-  observation_input: true    # the muscle pattern depends on the crank angle: the policy sees it, not only the GRU
-  error_input: true          # cadence error at the reward's gain: without it the policy compresses 30-45 RPM targets
+  action_pattern: cycling_selection  # the PID's crank-angle muscle windows mask the policy (the same prior knowledge)
+  her: false                 # one-step hindsight copies always "reach" their target for free: they biased the
+                             # policy to under-stimulate (mean cadence 2-5 RPM low); without them it is unbiased
+  observation_input: true    # the policy sees the crank angle and cadence, not only the GRU state
+  error_input: true          # cadence error at the reward's gain
   gru_episodes_per_epoch: 16 # GRU work per learning phase stays flat as the buffer grows (~1.5 s, not ~9 s at 100 eps)
