@@ -223,6 +223,7 @@ def collect(paths: Sequence[Path]) -> Collection:
     """
     collection = Collection()
     chosen: dict[tuple[str, str, str, int], Evaluation] = {}
+    walls: dict[Path, tuple[str, float]] = {}
     for run_dir in find_runs([Path(p) for p in paths], collection):
         if not (run_dir / "metrics.json").is_file():
             collection.skipped.append((run_dir, "no metrics.json (the job failed or is still running?)"))
@@ -241,6 +242,10 @@ def collect(paths: Sequence[Path]) -> Collection:
             collection.curves = [c for c in collection.curves if (c.scenario, c.controller, c.seed) !=
                                  (curve.scenario, curve.controller, curve.seed)] + [curve]  # fmt: skip
         if wall_s is not None:
-            collection.wall_s.setdefault(evaluations[0].controller, []).append(wall_s)
+            walls[run_dir] = (evaluations[0].controller, wall_s)
     collection.evaluations = list(chosen.values())
+    still_used = {(e.run_dir, e.controller) for e in collection.evaluations}
+    for run_dir, (controller, wall_s) in walls.items():  # a run whose own results were all replaced does not count
+        if (run_dir, controller) in still_used:
+            collection.wall_s.setdefault(controller, []).append(wall_s)
     return collection

@@ -125,6 +125,7 @@ def test_unreadable_log_and_duplicate_runs_are_noted_not_fatal(runs: Path, tmp_p
     assert "Tracking, seed 0" in text  # the other controllers' panels are still drawn
     assert f"vertical/ramp/{PID_TUNED}/0: {tmp_path / 'again'} replaces {runs / '3_vertical_pid_seed0'}" in text
     assert "| pid (tuned) (n=1) |" in text and "| 0.35 |" in text
+    assert "pid (tuned) 100 s (1 runs)" in text  # the replaced run's wall time is not counted twice
 
 
 def test_multirun_jobs_without_a_directory_are_named(runs: Path) -> None:
