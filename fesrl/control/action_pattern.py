@@ -16,6 +16,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from fesrl.control.pid import crank_angle_ahead_deg
 from fesrl.envs.tasks import TaskSpec
 
 ActionMask = Callable[[np.ndarray], np.ndarray]
@@ -23,9 +24,6 @@ ActionMask = Callable[[np.ndarray], np.ndarray]
 
 ACTION_PATTERNS = ("cycling_selection",)
 """Names accepted by :func:`action_mask`."""
-
-DEG_S_PER_RPM = 6.0
-"""One RPM is 6 deg/s."""
 
 
 def action_mask(name: str, task: TaskSpec, channels: int, lookahead_s: float) -> ActionMask:
@@ -54,7 +52,7 @@ def action_mask(name: str, task: TaskSpec, channels: int, lookahead_s: float) ->
     def cycling_selection(obs: np.ndarray) -> np.ndarray:
         obs = np.asarray(obs, dtype=np.float64)
         cadence = obs[..., cadence_index]
-        ahead_deg = obs[..., angle_index] + cadence * DEG_S_PER_RPM * lookahead_s
+        ahead_deg = crank_angle_ahead_deg(obs[..., angle_index], cadence, lookahead_s)
         return muscle_selection_pattern(ahead_deg, cadence).astype(np.float32)
 
     return cycling_selection

@@ -41,6 +41,14 @@ PatternFn = Callable[[float, float], np.ndarray]
 CRANK_ANGLE_INDEX = 0
 """Index of the crank angle (deg) in the cycling observation (``fesrl.envs.tasks.cycling_task``)."""
 DEG_S_PER_RPM = 6.0
+"""One RPM is 6 deg/s."""
+
+
+def crank_angle_ahead_deg(
+    crank_angle_deg: float | np.ndarray, cadence_rpm: float | np.ndarray, lookahead_s: float
+) -> float | np.ndarray:
+    """Crank angle (deg) ``lookahead_s`` ahead at the current cadence (RPM): where a stimulation pattern is read."""
+    return crank_angle_deg + cadence_rpm * DEG_S_PER_RPM * lookahead_s
 
 DERIVATIVE_FILTER_S = {"vertical": 0.0, "horizontal": 0.0, "cycling": 0.1}
 """Default time constant (s) of the low-pass before the derivative. Arm: none. The simulated angle is noise-free,
@@ -319,5 +327,5 @@ class PidController:
         if self.scenario == "horizontal":
             return split_signed(output)
         crank_angle_deg, cadence_rpm = float(obs[CRANK_ANGLE_INDEX]), float(obs[self.task.tracked_index])
-        ahead_deg = crank_angle_deg + cadence_rpm * DEG_S_PER_RPM * self.pattern_lookahead_s
+        ahead_deg = crank_angle_ahead_deg(crank_angle_deg, cadence_rpm, self.pattern_lookahead_s)
         return output * np.asarray(self._pattern(ahead_deg, cadence_rpm), dtype=np.float64)
