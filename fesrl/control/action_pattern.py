@@ -3,8 +3,8 @@
 For cycling the PID baseline stimulates ``output * pattern(crank angle)`` with de Sousa et al.'s (2016) crank-angle
 muscle-selection windows (``fesrl.plants.cycling_model.muscle_selection_pattern``). ``cycling_selection`` gives the
 SAC agent the same windows: it chooses each muscle's intensity, and a muscle outside its window gets none. Without
-them, SAC's exploration and entropy keep antagonists slightly on, which brakes the crank (measured: a -3.6 to
--4.8 RPM mean cadence error at three times the PID's stimulation, after 100 episodes).
+them SAC kept antagonists partly on, which brakes the crank (measured on cycling after 40 episodes: stimulation RMS
+0.48-0.58 against the PID's 0.24, 0.28-0.29 with the windows; README, "SAC-GRU on cycling").
 
 A mask is a pure function of the physical observation, so the agent recomputes it for every stored transition and
 the critics always see the intensities the muscles got.

@@ -50,9 +50,9 @@ class SACGRUConfig:
     tau: float = 0.005
     """Polyak factor of the target critics."""
     target_entropy_per_channel: float = -1.0
-    """Entropy the temperature tuning holds, per channel (nats; SAC's usual ``-action_dim`` in all). Lower lets the
-    policy switch a channel fully off: a channel held near 0 intensity has a very negative entropy (about -4 at
-    0.7 %), so at -1 per channel the tuning keeps every muscle slightly on, which brakes the crank in cycling."""
+    """Entropy the temperature tuning holds, per channel (nats; -1 is SAC's usual ``-action_dim`` in all). Lower
+    would let the policy hold a channel nearer 0 intensity; on cycling without the action pattern, -3 and -5 tracked
+    worse than -1 after 40 episodes (README), so every scenario keeps -1."""
     batch_size: int = 256
     """Transitions per SAC update."""
     updates_per_episode: int = 1000
@@ -76,8 +76,9 @@ class SACGRUConfig:
     observation_input: bool = False
     """True: actor and critics see ``concat(z[t], s[t], target[t])``, the GRU's summary of the history *and* the
     normalised measurement itself (crank angle as sin/cos), not the summary alone (the paper). Ours, for cycling:
-    the phase-dependent muscle pattern needs the crank angle exactly, which 20 GRU units trained for one-step
-    prediction carry only loosely. No effect with ``use_gru=False`` (the measurement is already the input)."""
+    before the action pattern it lowered the paper's agent's test RMSE from 11.24 / 6.52 to 6.31 / 5.71 RPM (seeds
+    0 / 1); with the pattern its effect is unclear (README). No effect with ``use_gru=False`` (the measurement is
+    already the input)."""
     error_input: bool = False
     """True: the networks also see the tracking error at a fixed gain
     (:meth:`~fesrl.control.state_rep.ObservationScaler.error_feature`), recomputed for hindsight copies. Ours: the
@@ -262,13 +263,12 @@ class SACGRUAgent:
             return {}
         start = time.perf_counter()
         metrics: dict[str, float] = {}
+        c = self.config
         if self.state_rep is not None:
-            c = self.config
             metrics |= self.state_rep.train(
                 episodes, c.gru_epochs, c.gru_bptt_steps, c.gru_batch_episodes, self.torch_rng,
                 episodes_per_epoch=c.gru_episodes_per_epoch,
             )  # fmt: skip
-        c = self.config
         buffer = build_flat_buffer(episodes, self._encode, self.scaler, c.her, c.error_input, self.action_mask)
         metrics["charts/buffer_transitions"] = float(len(buffer))
         if len(buffer) >= self.config.batch_size and self.config.updates_per_episode > 0:

@@ -10,7 +10,7 @@ test_trajectories: [cadence_steps]
 agent:                       # SAC settings this scenario needs (controller.agent.* reads them; the CLI still wins)
   action_pattern: cycling_selection  # the PID's crank-angle muscle windows mask the policy (the same prior knowledge)
   her: false                 # one-step hindsight copies always "reach" their target for free: they biased the
-                             # policy to under-stimulate (mean cadence 2-5 RPM low); without them it is unbiased
+                             # policy to under-stimulate (mean cadence 2.1 / 4.1 RPM low on seeds 0 / 1)
   observation_input: true    # the policy sees the crank angle and cadence, not only the GRU state
   error_input: true          # cadence error at the reward's gain
   gru_episodes_per_epoch: 16 # GRU work per learning phase stays flat as the buffer grows (~1.5 s, not ~9 s at 100 eps)
