@@ -387,7 +387,8 @@ def command_train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     """Train SAC (``controller=sac_gru|sac_mlp``) or tune the PID (``controller=pid``).
 
     SAC: every episode is logged to MCAP; checkpoints go to ``checkpoints/latest.pt`` atomically; with
-    ``resume=<run dir>`` training continues in that directory from its last checkpoint.
+    ``resume=<run dir>`` (``execute`` then passes that directory as ``run_dir``) training continues from its last
+    checkpoint.
     """
     import torch
 
@@ -399,7 +400,6 @@ def command_train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     env = build_env(cfg)
     history: list[dict[str, float]] = []
     if cfg.resume is not None:
-        run_dir = Path(str(cfg.resume))
         agent = load_sac(run_dir / "checkpoints" / "latest.pt", env)
         history = json.loads((run_dir / "metrics.json").read_text()).get("train", {}).get("history", [])
         history = history[: agent.episodes_done]
