@@ -112,6 +112,8 @@ def test_mismatched_or_broken_checkpoint_is_one_line_exit_2(tmp_path: Path) -> N
         (["scenario=cycling", "controller.agent.error_input=false", "controller.agent.her=true"],
          (True, False, 16, "cycling_selection", True)),
         (["scenario=cycling", "controller.agent.action_pattern=null"], (True, True, 16, None, False)),
+        (["scenario=vertical", "controller.her=false"], (False, False, None, None, False)),
+        (["scenario=cycling", "controller.her=true"], (True, True, 16, "cycling_selection", True)),
     ],
 )  # fmt: skip
 def test_scenario_agent_block_sets_the_defaults_and_the_command_line_wins(
