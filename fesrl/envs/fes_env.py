@@ -25,7 +25,7 @@ from fesrl.envs.trajectories import (
     validate_trajectory,
 )
 from fesrl.plants.base import Measurement, Plant
-from fesrl.stim.limits import SafetyGate, StimulationLimits
+from fesrl.stim.limits import SafetyGate, StimulationLimits, numeric_request
 
 TIME_EPSILON_S = 1e-9
 
@@ -131,7 +131,9 @@ class FesEnv(gym.Env):
         )
         self._previous_applied = applied
         truncated = self._steps_left <= 0
-        info = self._info(measurement, action, applied, terms, target)
+        requested = numeric_request(action, len(applied))  # for the log: NaN where the action was not numeric
+        requested = np.full(len(applied), np.nan) if requested is None else requested
+        info = self._info(measurement, requested, applied, terms, target)
         return obs, float(terms["total"]), False, truncated, info
 
     def close(self) -> None:

@@ -3,6 +3,12 @@
 Whatever a controller outputs (NaN, inf, negative, huge, wrong shape), what leaves the gate is finite, within
 ``[0, max_intensity]`` per channel and, when a slew limit is set, changes by at most ``max_slew_per_s * dt_s`` per
 step. Non-finite values become 0 (no stimulation), never the maximum.
+
+What counts as a number: Python ``int`` and ``float`` and numpy arrays or scalars of an integer or floating dtype
+(``np.asarray(x).dtype.kind`` in ``"iuf"``). Anything else gives zero on every channel, never an exception and never
+a conversion: strings and bytes (even ``"0.5"``), ``None``, containers that numpy cannot make one numeric array of,
+object, complex, datetime64, timedelta64 and structured (void) arrays, and **bool**: ``True`` is not an intensity
+(a mask or a flag passed by mistake), so a bool action stops stimulation rather than meaning "full".
 """
 
 from __future__ import annotations
@@ -43,24 +49,56 @@ class StimulationLimits:
         return np.full(n_channels, float(self.max_intensity))
 
 
+NUMERIC_KINDS = "iuf"
+"""numpy dtype kinds the gate reads as intensities: signed and unsigned integers, floating point."""
+
+
+def _all_real_numbers(sequence: list | tuple) -> bool:
+    """Every element of a (nested) list or tuple is an int, a float or a numeric numpy scalar, never a bool."""
+    try:
+        items = np.asarray(sequence, dtype=object).reshape(-1)
+    except Exception:  # ragged nesting numpy cannot hold, or an element raising: not a list of numbers
+        return False
+    return all(
+        (type(item) in (int, float)) or (isinstance(item, np.generic) and item.dtype.kind in NUMERIC_KINDS)
+        for item in items
+    )
+
+
+def numeric_request(requested: object, n_channels: int) -> np.ndarray | None:
+    """``requested`` as ``n_channels`` float64 values (a single value broadcast), or ``None`` if it is not numeric.
+
+    Values are not checked (NaN and inf pass through); the result is a fresh array. Never raises.
+    """
+    if isinstance(requested, (bool, str, bytes, bytearray, memoryview)):
+        return None  # np.asarray reads "0.5" as text and a memoryview as bytes; a bool is never an intensity
+    if isinstance(requested, (list, tuple)) and not _all_real_numbers(requested):
+        return None  # numpy would turn [True, 0.5] into [1.0, 0.5]
+    try:
+        array = np.asarray(requested)
+        if array.dtype.kind not in NUMERIC_KINDS or array.size not in (1, n_channels):
+            return None
+        with np.errstate(over="ignore"):  # a longdouble beyond float64 becomes inf, then 0
+            values = np.array(array, dtype=np.float64).reshape(-1)  # a plain ndarray, even from a subclass
+    except Exception:  # whatever a foreign object's __array__, __len__ or __float__ raises means "not numeric"
+        return None
+    return np.full(n_channels, values[0]) if values.size == 1 else values
+
+
 def clamp_intensity(requested: object, ceilings: np.ndarray) -> np.ndarray:
-    """Pure part of the gate: finite, in ``[0, ceiling]``, shape of ``ceilings``.
+    """Pure part of the gate: finite, in ``[0, ceiling]``, shape of ``ceilings``. Never raises.
 
     Args:
-        requested: anything array-like; a scalar is broadcast to every channel. Non-numeric or wrongly shaped input
-            gives zero stimulation on every channel.
+        requested: a controller's output; a single value is broadcast to every channel. Anything that is not
+            numeric (see the module docstring) or has neither one value nor one per channel gives zero stimulation
+            on every channel.
         ceilings: per-channel maxima, shape ``(channels,)``.
     """
-    if isinstance(requested, np.ndarray) and requested.shape == ceilings.shape:
-        values = requested.astype(np.float64)  # the common case, a controller's array: skip the checks below
+    if type(requested) is np.ndarray and requested.shape == ceilings.shape and requested.dtype.kind == "f":
+        values = requested.astype(np.float64)  # the common case, a controller's float array: skip the checks below
     else:
-        try:
-            values = np.asarray(requested, dtype=np.float64).reshape(-1)
-        except (TypeError, ValueError):
-            return np.zeros_like(ceilings)
-        if values.size == 1:
-            values = np.full(ceilings.shape, values[0])
-        if values.shape != ceilings.shape:
+        values = numeric_request(requested, ceilings.shape[0])
+        if values is None:
             return np.zeros_like(ceilings)
     values[~np.isfinite(values)] = 0.0
     return np.minimum(np.maximum(values, 0.0, out=values), ceilings, out=values)
