@@ -23,10 +23,12 @@ from fesrl.plants.hardware import HardwareError, OperatorStop
 COMMANDS = ("run", "train", "eval", "tune")
 REPORT = "report"
 EMULATE = "emulate"
+RECOVER = "recover"
 EXIT_HARDWARE_ERROR = 1
 USAGE = f"""usage: fesrl {{{",".join(COMMANDS)}}} [-m] [key=value ...] [--cfg job] [--help]
        fesrl report [--out DIR] RUN_OR_MULTIRUN_DIR... [--help]
        fesrl emulate stimulator=rehastim1|rehastim2 [stimulator.emulator.KEY=VALUE ...]
+       fesrl recover FILE_OR_DIR...
 
   run     prepare the default controller (tune or train), evaluate it, print a results table
   train   train a controller (controller=pid tunes it)
@@ -34,6 +36,7 @@ USAGE = f"""usage: fesrl {{{",".join(COMMANDS)}}} [-m] [key=value ...] [--cfg jo
   tune    tune PID gains by CMA-ES
   report  compare the runs in run/multirun directories over seeds: report.md with tables, paired tests, figures
   emulate an emulated person behind an emulated RehaStim and two BNO055 IMUs on ptys, for scenario=real
+  recover make the MCAP logs of a killed run complete (any MCAP reader, Foxglove, opens them); keeps <file>.partial
 
 groups: scenario=vertical|horizontal|cycling|real  controller=sac_gru|sac_mlp|pid  stimulator=sim|rehastim1|rehastim2
         profile=quick|paper
@@ -116,8 +119,11 @@ def main(argv: list[str] | None = None) -> None:
     if command == EMULATE:
         emulate(rest)
         return
+    if command == RECOVER:
+        recover(rest)
+        return
     if command not in COMMANDS:
-        fail(f"unknown command {command!r}; choose one of: {', '.join((*COMMANDS, REPORT, EMULATE))}")
+        fail(f"unknown command {command!r}; choose one of: {', '.join((*COMMANDS, REPORT, EMULATE, RECOVER))}")
     overrides, flags = split_arguments(rest)
     multirun = any(a in ("-m", "--multirun") for a in flags)
     if not multirun and not any(a in HYDRA_FLAGS_WITHOUT_CHECK for a in flags):
@@ -135,6 +141,34 @@ def report(args: list[str]) -> None:
         report_command(args)
     except ConfigError as error:
         fail(str(error))
+
+
+def recover(args: list[str]) -> None:
+    """``fesrl recover FILE_OR_DIR...``: one line per MCAP file; any file that could not be made complete: exit 2."""
+    from fesrl.logging.mcap_log import EpisodeLogError
+    from fesrl.logging.recover import mcap_files, recover_file
+    from fesrl.run_lock import RunDirectoryBusy
+
+    if not args or any(a in ("-h", "--help") for a in args):
+        print(USAGE)
+        raise SystemExit(0 if args else EXIT_USER_ERROR)
+    failed = False
+    for target in map(Path, args):
+        if not target.exists():
+            print(f"fesrl: error: {target}: no such file or directory", file=sys.stderr)
+            failed = True
+            continue
+        for path in mcap_files(target):
+            if path.stat().st_size == 0:
+                print(f"{path}: empty (killed before its header was written), nothing to recover")
+                continue
+            try:
+                print(recover_file(path).describe())
+            except (EpisodeLogError, RunDirectoryBusy, OSError) as error:
+                print(f"fesrl: error: {error}", file=sys.stderr)
+                failed = True
+    if failed:
+        raise SystemExit(EXIT_USER_ERROR)
 
 
 def emulate(args: list[str]) -> None:
