@@ -8,6 +8,7 @@ directories, not overrides: it runs without Hydra (``fesrl.eval.report``), with 
 
 from __future__ import annotations
 
+import os
 import sys
 from pathlib import Path
 
@@ -19,6 +20,7 @@ from omegaconf.errors import OmegaConfBaseException
 
 from fesrl.config import ConfigError
 from fesrl.plants.hardware import HardwareError, OperatorStop
+from fesrl.termination import EXIT_TERMINATED, Terminated, raise_on_sigterm
 
 COMMANDS = ("run", "train", "eval", "tune")
 REPORT = "report"
@@ -87,12 +89,64 @@ def precheck(command: str, overrides: list[str]) -> None:
         fail(str(error))
 
 
+def run_dirs(command: str, overrides: list[str]) -> tuple[Path, Path | None]:
+    """The run directory Hydra will create for these overrides (resolved now) and the ``resume`` directory, if any."""
+    from hydra import compose, initialize_config_module
+
+    try:
+        with initialize_config_module(config_module="fesrl.configs", version_base="1.3"):
+            cfg = compose(config_name="config", overrides=[*overrides, f"command={command}",
+                          f"hydra.job.name={command}"], return_hydra_config=True)  # fmt: skip
+            HydraConfig.instance().set_config(cfg)  # for ${hydra:job.name} in hydra.run.dir
+            run_dir = Path(os.path.abspath(str(cfg.hydra.run.dir)))
+    except (HydraException, OmegaConfBaseException) as error:
+        fail(str(error).strip().splitlines()[0])
+    finally:
+        HydraConfig.instance().cfg = None
+    return run_dir, None if cfg.resume is None else Path(os.path.abspath(str(cfg.resume)))
+
+
+def pin_run_dir(overrides: list[str], run_dir: Path) -> list[str]:
+    """``overrides`` with ``hydra.run.dir`` set to ``run_dir``, so that Hydra uses the directory that was locked
+    (its default name has the time in seconds, which may tick between two resolutions)."""
+    text = str(run_dir)
+    if "'" in text or "\\" in text or "${" in text:  # not expressible as a quoted Hydra value: leave it to Hydra
+        return overrides
+    kept = [o for o in overrides if o.lstrip("+~").split("=", 1)[0] != "hydra.run.dir"]
+    return [*kept, f"hydra.run.dir='{text}'"]
+
+
+def lock(directories: list[Path]) -> None:
+    """Lock each run directory for the rest of this process; ``fail`` (exit 2, nothing written) if one is in use."""
+    from fesrl.run_lock import RunDirectoryBusy, lock_run_dir
+
+    try:
+        for directory in directories:
+            lock_run_dir(directory)
+    except RunDirectoryBusy as error:
+        fail(str(error))
+
+
+def terminated(cfg: DictConfig | None = None, run_dir: Path | None = None) -> None:
+    """One line for a SIGTERM (stimulation is off and logs are finished by now), and exit code 143."""
+    message = "fesrl: terminated (SIGTERM); stimulation stopped, episode logs finished"
+    if cfg is not None and run_dir is not None and cfg.command in ("train", "run"):
+        if (run_dir / "checkpoints" / "latest.pt").is_file():
+            message += f"; continue with: fesrl {cfg.command} resume={run_dir}"
+    print(message, file=sys.stderr)
+    raise SystemExit(EXIT_TERMINATED)
+
+
 @hydra.main(version_base="1.3", config_path="configs", config_name="config")
 def hydra_entry(cfg: DictConfig) -> None:
     from fesrl.experiment import execute
 
+    run_dir = Path(HydraConfig.get().runtime.output_dir)
+    lock([run_dir] + ([Path(str(cfg.resume))] if cfg.resume is not None else []))  # -m jobs; held already otherwise
     try:
-        execute(cfg, Path(HydraConfig.get().runtime.output_dir))
+        execute(cfg, run_dir)
+    except Terminated:  # SIGTERM, from a scheduler (SLURM preemption) or kill: like Ctrl-C, with its own code
+        terminated(cfg, Path(str(cfg.resume)) if cfg.resume is not None else run_dir)
     except ConfigError as error:
         fail(str(error))
     except OperatorStop as error:  # a key on the terminal: stimulation is off, logs are closed
@@ -124,10 +178,22 @@ def main(argv: list[str] | None = None) -> None:
         return
     if command not in COMMANDS:
         fail(f"unknown command {command!r}; choose one of: {', '.join((*COMMANDS, REPORT, EMULATE, RECOVER))}")
+    raise_on_sigterm()
+    try:
+        start(command, rest)
+    except Terminated:  # before or after the job itself (composing, Hydra's own files): nothing to stop yet
+        terminated()
+
+
+def start(command: str, rest: list[str]) -> None:
+    """Check the overrides, then run ``command`` through Hydra."""
     overrides, flags = split_arguments(rest)
     multirun = any(a in ("-m", "--multirun") for a in flags)
     if not multirun and not any(a in HYDRA_FLAGS_WITHOUT_CHECK for a in flags):
         precheck(command, overrides)
+        run_dir, resumed = run_dirs(command, overrides)
+        lock([run_dir] + ([resumed] if resumed is not None else []))  # before Hydra writes .hydra/ and its log
+        overrides = pin_run_dir(overrides, run_dir)
     # Hydra's argparse wants the overrides in one contiguous run.
     sys.argv = [f"fesrl {command}", *overrides, f"command={command}", f"hydra.job.name={command}", *flags]
     hydra_entry()

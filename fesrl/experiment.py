@@ -27,6 +27,7 @@ from fesrl.envs.scenarios import make_env
 from fesrl.eval.metrics import episode_metrics, group_force_percent
 from fesrl.eval.plots import tracking_figure
 from fesrl.logging.mcap_log import EpisodeWriter
+from fesrl.termination import deferred
 
 
 def env_kwargs(cfg: DictConfig) -> dict[str, Any]:
@@ -449,11 +450,12 @@ def train_loop(
         tqdm.write(f"{phase} episode {episode}: mean |error| {row['mean_abs_error']:.2f} {env.task.unit}, "
                    f"return {row['return']:.1f}, {row['wall_s']:.1f} s")  # fmt: skip
         if (episode + 1) % every == 0 or episode + 1 == episodes:
-            agent.save(run_dir / "checkpoints" / "latest.pt")
-            if on_checkpoint is None:
-                write_training_log(run_dir, cfg, history)
-            else:
-                on_checkpoint()
+            with deferred():  # SIGINT/SIGTERM wait until the checkpoint and the training log agree
+                agent.save(run_dir / "checkpoints" / "latest.pt")
+                if on_checkpoint is None:
+                    write_training_log(run_dir, cfg, history)
+                else:
+                    on_checkpoint()
 
 
 def write_training_log(run_dir: Path, cfg: DictConfig, history: list[dict[str, float]]) -> dict[str, Any]:

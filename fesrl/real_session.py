@@ -42,6 +42,7 @@ from fesrl.envs.scenarios import make_env, scenario_defaults
 from fesrl.envs.tasks import arm_task
 from fesrl.plants.hardware import AngleSample, HardwareError, HardwarePlant, first_line
 from fesrl.stim.limits import StimulationLimits
+from fesrl.termination import EXIT_TERMINATED, terminate
 
 MODEL_SCENARIO = "vertical"
 """The simulated scenario a person's arm is identified as (pre-training, PID gains, test trajectories)."""
@@ -211,6 +212,10 @@ def hardware_plant(cfg: DictConfig, run_dir: Path) -> Iterator[HardwarePlant]:
                 max_sample_age_s=float(sensor.max_sample_age_s), stop_event=stop_event,
             )  # fmt: skip
             yield plant
+    except SystemExit as error:  # stop_on_signals' SIGTERM: the stimulator is stopped; end like any SIGTERM
+        if error.code != EXIT_TERMINATED:
+            raise
+        terminate()
     finally:
         if plant is not None:
             plant.close()
