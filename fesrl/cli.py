@@ -124,7 +124,7 @@ def lock(directories: list[Path]) -> None:
         for directory in directories:
             lock_run_dir(directory)
     except RunDirectoryBusy as error:
-        fail(str(error))
+        fail(f"{error}; wait for it to end or choose another hydra.run.dir")
 
 
 def terminated(cfg: DictConfig | None = None, run_dir: Path | None = None) -> None:
@@ -230,7 +230,10 @@ def recover(args: list[str]) -> None:
                 continue
             try:
                 print(recover_file(path).describe())
-            except (EpisodeLogError, RunDirectoryBusy, OSError) as error:
+            except RunDirectoryBusy as error:  # a live writer: replacing its file now would lose what it writes next
+                print(f"fesrl: error: {error}; recover {path} after it ends", file=sys.stderr)
+                failed = True
+            except (EpisodeLogError, OSError) as error:
                 print(f"fesrl: error: {error}", file=sys.stderr)
                 failed = True
     if failed:

@@ -52,8 +52,7 @@ def _acquire(run_dir: Path, *, create: bool) -> int | None:
     except BlockingIOError:
         os.close(fd)
         raise RunDirectoryBusy(
-            f"run directory {run_dir} is in use by another fesrl process{_holder(lock_path)}; "
-            "wait for it to end or choose another hydra.run.dir"
+            f"run directory {run_dir} is in use by another fesrl process{_holder(lock_path)}"
         ) from None
     os.ftruncate(fd, 0)
     os.write(fd, f"{os.getpid()}\n".encode())

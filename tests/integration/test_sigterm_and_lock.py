@@ -136,6 +136,9 @@ def test_a_second_eval_in_a_directory_in_use_is_refused_and_touches_nothing(tmp_
     assert second.stderr.count("\n") == 1 and f"run directory {run_dir} is in use" in second.stderr, second.stderr
     assert f"pid {first.pid}" in second.stderr
     assert snapshot(run_dir) == before  # .hydra/, config.yaml, the Hydra log, the lock file: untouched
+    recover = subprocess.run([FESRL, "recover", str(run_dir)], capture_output=True, text=True, timeout=120)
+    assert recover.returncode == 2 and "in use" in recover.stderr, recover.stderr  # a live writer's file stays
+    assert not episode.with_name(episode.name + ".partial").exists()
     assert first.poll() is None  # the first goes on
 
     code, _ = stop(first, signal.SIGKILL)  # the kernel drops the lock with the process: nothing stale remains
