@@ -1,0 +1,49 @@
+"""SIGTERM as an exception, deferred through critical sections: real signals sent to this process."""
+
+from __future__ import annotations
+
+import os
+import signal
+from collections.abc import Iterator
+
+import pytest
+
+from fesrl.termination import Terminated, deferred, raise_on_sigterm
+
+
+@pytest.fixture
+def sigterm_raises() -> Iterator[None]:
+    previous = signal.getsignal(signal.SIGTERM)
+    raise_on_sigterm()
+    yield
+    signal.signal(signal.SIGTERM, previous)
+
+
+def test_sigterm_raises_terminated_a_keyboard_interrupt_once(sigterm_raises: None) -> None:
+    with pytest.raises(Terminated):
+        os.kill(os.getpid(), signal.SIGTERM)
+    assert issubclass(Terminated, KeyboardInterrupt)
+    os.kill(os.getpid(), signal.SIGTERM)  # a second one, during the shutdown: ignored
+
+
+def test_deferred_holds_sigterm_and_sigint_until_the_section_ends(sigterm_raises: None) -> None:
+    reached_end = False
+    with pytest.raises(Terminated):
+        with deferred():
+            os.kill(os.getpid(), signal.SIGTERM)
+            os.kill(os.getpid(), signal.SIGINT)
+            reached_end = True
+    assert reached_end
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # handlers restored
+
+
+def test_deferred_leaves_a_foreign_handler_in_force() -> None:
+    """A handler such as the stimulator's stop_on_signals must act at once, even inside a critical section."""
+    calls: list[int] = []
+    previous = signal.signal(signal.SIGTERM, lambda signum, frame: calls.append(signum))
+    try:
+        with deferred():
+            os.kill(os.getpid(), signal.SIGTERM)
+            assert calls == [signal.SIGTERM]
+    finally:
+        signal.signal(signal.SIGTERM, previous)
