@@ -1,6 +1,7 @@
 """``fesrl report <run or multirun dirs...>``: compare controllers over seeds in ``report.md`` with figures.
 
-Reads every run's ``metrics.json`` and evaluation MCAPs (see ``fesrl.eval.runs``), and writes into the output folder
+Reads every run's ``metrics.json`` and evaluation MCAPs with ``fesrl.runs.load`` (the loader researchers use for
+their own figures; see ``fesrl.eval.runs``), and writes into the output folder
 ``report.md`` and ``figures/`` (PNG and SVG): per scenario the training curves over seeds, and per test trajectory a
 table of every metric (mean +- sample standard deviation over seeds) for each controller, paired tests over seeds
 of the RMSE of each RL controller against each PID source, and a tracking figure with one column per controller.
@@ -25,8 +26,9 @@ from fesrl.atomic_io import write_atomic
 from fesrl.config import ConfigError
 from fesrl.eval.metrics import OVERSHOOT_COUNT_THRESHOLD, SLOW_ERROR_WINDOW_S, group_force_percent, rmse
 from fesrl.eval.plots import TrackingPanel, comparison_figure, training_curves_figure
-from fesrl.eval.runs import PID_SHIPPED, PID_TUNED, Collection, Evaluation, collect
+from fesrl.eval.runs import PID_SHIPPED, PID_TUNED, Collection, Evaluation
 from fesrl.eval.stats import mean_std, paired_test
+from fesrl.runs import load
 
 METRIC_ROWS: tuple[tuple[str, str, str], ...] = (
     ("rmse", "RMSE", "{unit}"),
@@ -314,7 +316,7 @@ def write_report(paths: Sequence[Path], out_dir: Path, command: str = "fesrl rep
     Raises:
         ConfigError: no evaluated run was found (the reasons are in the message).
     """
-    collection = collect(paths)
+    collection = load(list(paths))
     if not collection.evaluations:
         reasons = "; ".join(f"{p}: {why}" for p, why in collection.skipped) or "nothing found"
         raise ConfigError(f"no evaluated runs in {' '.join(map(str, paths))} ({reasons})")

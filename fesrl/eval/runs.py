@@ -57,13 +57,16 @@ class Evaluation:
 
 @dataclass(frozen=True)
 class TrainingCurve:
-    """Per-episode mean absolute tracking error (unit) of one RL run's training, ``(E,)``."""
+    """One RL run's training: per-episode mean absolute tracking error (unit), ``(E,)``, and every numeric column
+    of its ``metrics.json`` history (``episode``, ``mean_abs_error``, ``return``, ``wall_s``, the losses), ``(E,)``
+    each, NaN where an episode lacks it."""
 
     scenario: str
     controller: str
     seed: int
     mean_abs_error: np.ndarray
     run_dir: Path
+    history: dict[str, np.ndarray] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -85,10 +88,16 @@ class Collection:
     skipped: list[tuple[Path, str]] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
     wall_s: dict[str, list[float]] = field(default_factory=dict)
+    unevaluated: list[TrainingCurve] = field(default_factory=list)
+    """Training curves of runs skipped for having no evaluation (``fesrl train``): not in the report."""
 
 
 class RunError(Exception):
-    """A run directory that cannot be used; the message says why."""
+    """A run directory that cannot be used; the message says why (``curve``: its training, if it has one)."""
+
+    def __init__(self, message: str, curve: TrainingCurve | None = None) -> None:
+        super().__init__(message)
+        self.curve = curve
 
 
 def _read_json(path: Path) -> dict[str, Any]:
@@ -123,8 +132,9 @@ def read_run(run_dir: Path) -> tuple[list[Evaluation], TrainingCurve | None, flo
         command = str(metrics.get("command", "?"))
     except (KeyError, TypeError, ValueError) as error:
         raise RunError(f"metrics.json lacks scenario/controller/seed ({error})") from None
+    curve = training_curve(metrics, scenario, controller, seed, run_dir)
     if not isinstance(metrics.get("eval"), dict) or not metrics["eval"]:
-        raise RunError(f"no evaluation results (command={command}; an unfinished run, or train/tune only)")
+        raise RunError(f"no evaluation results (command={command}; an unfinished run, or train/tune only)", curve)
     label = pid_label(command, _config(run_dir)) if controller == "pid" else controller
     sources = [(label, metrics["eval"], run_dir)]
     if isinstance(metrics.get("baseline_pid"), dict):
@@ -136,13 +146,22 @@ def read_run(run_dir: Path) -> tuple[list[Evaluation], TrainingCurve | None, flo
                 raise RunError(f"metrics.json: {name} on {trajectory} has no numeric rmse")
             mcap = log_dir / "episodes" / f"eval_{trajectory}.mcap"
             evaluations.append(Evaluation(scenario, str(trajectory), name, seed, values, mcap, run_dir))
-    curve = None
-    history = (metrics.get("train") or {}).get("history") if isinstance(metrics.get("train"), dict) else None
-    if isinstance(history, list) and history and controller != "pid":
-        errors = [row.get("mean_abs_error", math.nan) for row in history if isinstance(row, dict)]
-        curve = TrainingCurve(scenario, controller, seed, np.asarray(errors, dtype=np.float64), run_dir)
     wall = metrics.get("wall_s")
     return evaluations, curve, float(wall) if isinstance(wall, int | float) else None
+
+
+def training_curve(
+    metrics: dict[str, Any], scenario: str, controller: str, seed: int, run_dir: Path
+) -> TrainingCurve | None:
+    """The RL training history in ``metrics.json`` as arrays; None for a PID run or a run that did not train."""
+    history = (metrics.get("train") or {}).get("history") if isinstance(metrics.get("train"), dict) else None
+    if not isinstance(history, list) or not history or controller == "pid":
+        return None
+    rows = [row for row in history if isinstance(row, dict)]
+    keys = dict.fromkeys(k for row in rows for k, v in row.items() if isinstance(v, int | float))
+    columns = {k: np.asarray([row.get(k, math.nan) for row in rows], dtype=np.float64) for k in keys}
+    errors = columns.get("mean_abs_error", np.full(len(rows), math.nan))
+    return TrainingCurve(scenario, controller, seed, errors, run_dir, columns)
 
 
 def sweep_jobs(path: Path) -> Sweep:
@@ -232,6 +251,8 @@ def collect(paths: Sequence[Path]) -> Collection:
             evaluations, curve, wall_s = read_run(run_dir)
         except RunError as error:
             collection.skipped.append((run_dir, str(error)))
+            if error.curve is not None:
+                collection.unevaluated.append(error.curve)
             continue
         for evaluation in evaluations:
             if evaluation.key in chosen:
