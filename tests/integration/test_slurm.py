@@ -27,8 +27,9 @@ SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "slurm_cluster.sh"
 # jobs of the sweep run at once on a 2-core node.
 SLURM = ["hydra/launcher=submitit_slurm", "hydra.launcher.partition=debug", "hydra.launcher.timeout_min=10",
          "hydra.launcher.mem_gb=2", "hydra.launcher.cpus_per_task=1"]  # fmt: skip
-# A training run long enough to be cancelled mid-way: a checkpoint after every episode, 60 episodes of 4 s
-# (0.1-0.3 s each here; 20-25 of them pass between scancel and the job's end, SIGTERM then SIGKILL after KillWait).
+# A training run long enough to be cancelled mid-way: a checkpoint after every episode, 60 episodes of 4 s (0.1-0.3 s
+# each here). scancel sends SIGTERM, which submitit's handler in the job ignores ("Bypassing signal SIGTERM"), then
+# SIGKILL after KillWait (2 s on the test cluster): 16-21 episodes passed in between here.
 LONG_TRAIN = ["progress=false", "controller=sac_gru", "controller.train.episodes=60",
               "controller.train.checkpoint_every=1", "scenario.env.episode_s=4",
               "controller.agent.updates_per_episode=10", "controller.agent.batch_size=16",
