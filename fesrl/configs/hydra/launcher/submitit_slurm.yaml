@@ -4,6 +4,10 @@
 # single process on cpus_per_task cores; set the sweep directory on a file system the nodes share.
 # Self-contained (`_target_` and every field of the plugin's SlurmQueueConf), so it works with or without Hydra
 # validating it against the plugin's schema of the same name.
+# The fields a user sets: partition, timeout_min, mem_gb, cpus_per_task (and setup, account where needed).
+# A cancelled or preempted job (scancel: SIGTERM, then SIGKILL after the cluster's KillWait) keeps its last
+# checkpoint; `fesrl train resume=<job dir>` (also with -m and this launcher) continues it. Tested against a real
+# one-node SLURM: tests/integration/test_slurm.py, docs/reference/slurm.md.
 _target_: hydra_plugins.hydra_submitit_launcher.submitit_launcher.SlurmLauncher
 submitit_folder: ${hydra.sweep.dir}/.submitit/%j   # submitit's pickles and job logs (fesrl report skips it)
 partition: null         # sbatch --partition; null: the cluster's default partition
