@@ -67,7 +67,7 @@ def require_file(cfg: DictConfig, key: str, optional: bool = True) -> Path | Non
 def check_common(cfg: DictConfig) -> None:
     """Checks every command needs: seed, scenario env settings, stimulator limits, task trajectory."""
     require_number(cfg, "seed", low=0, integer=True)
-    require_choice(cfg, "scenario.env.fatigue", ("riener", "3cc", "none", None))
+    check_person(cfg)
     require_number(cfg, "scenario.env.control_period_s", low=0.0, low_open=True, high=1.0)
     require_number(cfg, "scenario.env.episode_s", low=0.0, low_open=True)
     require_number(cfg, "scenario.env.error_scale", low=0.0, low_open=True)
@@ -75,6 +75,19 @@ def check_common(cfg: DictConfig) -> None:
     require_number(cfg, "stimulator.max_intensity", low=0.0, low_open=True, high=1.0)
     require_number(cfg, "stimulator.max_slew_per_s", low=0.0, low_open=True, optional=True)
     require_file(cfg, "task.trajectory")
+
+
+def check_person(cfg: DictConfig) -> None:
+    """The ``person`` group builds a valid ``Person`` (types, ranges, known keys)."""
+    from fesrl.plants.person import person_from_mapping
+
+    values = OmegaConf.to_container(cfg.person, resolve=True) if cfg.get("person") is not None else None
+    if not isinstance(values, dict):
+        raise ConfigError(f"person={values!r} must be a person config (configs/person/*.yaml)")
+    try:
+        person_from_mapping(values)
+    except ValueError as error:
+        raise ConfigError(str(error) if str(error).startswith("person") else f"person: {error}") from None
 
 
 def check_pid(cfg: DictConfig) -> None:

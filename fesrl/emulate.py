@@ -18,14 +18,13 @@ import sys
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
-from fesrl.physiology.fatigue import RienerParams
 from fesrl.physiology.recruitment import Recruitment
-from fesrl.plants.arm import ARM_RECRUITABLE_FRACTION, ArmPlant
-from fesrl.plants.fes_mujoco import PhysiologyConfig
+from fesrl.plants.arm import ArmPlant
+from fesrl.plants.person import nominal_person
 from fesrl.plants.realtime import FixedRateClock
 from fesrl.sensors.elbow_angle import quat_from_axis_angle
 from fesrl.sensors.emulated import ArmPose, Bno055Emulator, PtyBno055Server
@@ -41,11 +40,11 @@ class PersonConfig:
     """The emulated volunteer.
 
     Attributes:
-        strength: multiplies the model's recruitable fraction (0.2): 1 is the default simulated arm.
+        strength: multiplies the nominal person's reachable fraction: 1 is the default simulated arm.
         threshold_ma: motor threshold, the current where recruitment starts, in mA at the reference pulse width.
         saturation_ma: current of full recruitment, in mA at the reference pulse width.
         reference_pulse_width_us: pulse width at which the two currents above hold, in us.
-        fatigue_rate: multiplies the speed of Riener fatigue (1: the model's 30 s time constant).
+        fatigue_rate: multiplies the speed of Riener fatigue (1: the nominal person's time constant).
         channel: the stimulator channel (1-8) whose electrodes sit on the biceps.
         step_s: real-time simulation step, in s: a multiple of the arm model's 2 ms timestep.
         upper_arm_tilt_deg: the upper-arm sensor's mounting, a rotation about its x axis, in deg.
@@ -63,7 +62,7 @@ class PersonConfig:
     forearm_misalignment_deg: float = 3.0
 
     def __post_init__(self) -> None:
-        if not 0.0 < self.strength * ARM_RECRUITABLE_FRACTION <= 1.0:
+        if not 0.0 < self.strength * nominal_person().arm.reachable_fraction <= 1.0:
             raise ValueError(f"strength {self.strength} gives a recruitable fraction outside (0, 1]")
         if not 0.0 <= self.threshold_ma < self.saturation_ma:
             raise ValueError(f"need 0 <= threshold_ma < saturation_ma, got {self.threshold_ma}, {self.saturation_ma}")
@@ -86,14 +85,19 @@ def recruitment_drive(output: ChannelOutput, person: PersonConfig) -> float:
 
 def person_plant(person: PersonConfig) -> ArmPlant:
     """The vertical arm as this person: recruitment is already in drive units, so its curve is the identity."""
-    defaults = RienerParams()
-    physiology = PhysiologyConfig(
-        recruitment=Recruitment(threshold=0.0, saturation=1.0, shape="linear"),
-        recruitable_fraction=ARM_RECRUITABLE_FRACTION * person.strength,
-        riener=RienerParams(mu_min=defaults.mu_min, t_fat_s=defaults.t_fat_s / person.fatigue_rate,
-                            t_rec_s=defaults.t_rec_s),
-    )  # fmt: skip
-    return ArmPlant("vertical", physiology)
+    nominal = nominal_person()
+    riener = nominal.fatigue.riener
+    body = replace(
+        nominal,
+        name="emulated",
+        fatigue=replace(nominal.fatigue, riener=replace(riener, t_fat_s=riener.t_fat_s / person.fatigue_rate)),
+        arm=replace(
+            nominal.arm,
+            recruitment=Recruitment(threshold=0.0, saturation=1.0, shape="linear"),
+            reachable_fraction=nominal.arm.reachable_fraction * person.strength,
+        ),
+    )
+    return ArmPlant("vertical", body)
 
 
 class EmulatedPerson:

@@ -31,11 +31,10 @@ from fesrl.termination import deferred
 
 
 def env_kwargs(cfg: DictConfig) -> dict[str, Any]:
-    """Keyword arguments of ``make_env`` from the scenario and stimulator groups."""
+    """Keyword arguments of ``make_env`` from the scenario, person and stimulator groups."""
     env = OmegaConf.to_container(cfg.scenario.env, resolve=True)
     assert isinstance(env, dict)
-    if env.get("fatigue") == "none":
-        env["fatigue"] = None
+    env["person"] = OmegaConf.to_container(cfg.person, resolve=True)
     env["max_intensity"] = float(cfg.stimulator.max_intensity)
     env["max_slew_per_s"] = cfg.stimulator.max_slew_per_s
     return env

@@ -3,6 +3,7 @@ defaults:
   - scenario: vertical
   - controller: sac_gru
   - stimulator: sim
+  - person: nominal
   - task: default
   - profile: quick
   - _self_

@@ -204,14 +204,13 @@ def _default_pattern() -> PatternFn:
 
 
 DEFAULT_GAINS: dict[str, PidGains] = {
-    "vertical": PidGains(kp=0.01005, ki=0.04437, kd=0.0009873),
-    "horizontal": PidGains(kp=0.006622, ki=0.0789, kd=0.002614),
-    "cycling": PidGains(kp=0.005086, ki=0.04038, kd=7.268e-06),
+    "vertical": PidGains(kp=0.009934, ki=0.03845, kd=0.001732),
+    "horizontal": PidGains(kp=0.006384, ki=0.0596, kd=0.002009),
+    "cycling": PidGains(kp=0.002992, ki=0.04025, kd=8.609e-06),
 }
-"""Gains tuned by ``fesrl run scenario=<name>`` (CMA-ES, 148 evaluations x 4 random 90 s episodes, half of them
-starting rested, fatigue on; seed 0, from ``fesrl.control.tuning.START_GAINS``); the same values ship in
-``configs/controller/pid.yaml``. Caveat: the vertical gains limit-cycle (+-8 deg) on a *rested* arm holding 70 deg,
-where the plant gain is 2-3x its fatigued value."""
+"""Gains tuned by ``fesrl run controller=pid scenario=<name> seed=0`` on ``person=nominal`` (CMA-ES, 148 evaluations
+x 4 random 90 s episodes, half of them starting rested, fatigue on, from ``fesrl.control.tuning.START_GAINS``),
+rounded to 4 digits; the same values ship in ``configs/controller/pid.yaml``."""
 
 
 class PidController:

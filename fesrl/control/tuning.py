@@ -1,7 +1,7 @@
 """Tune a scenario's PID gains with CMA-ES (``cma``) on random training trajectories.
 
 The search runs in ``log10`` gain space within bounds (gains span decades; ``sigma0 = 1`` explores a decade around
-the start, as in shared/reference/measured.md). The fitness of a candidate is the mean tracking RMSE (deg or RPM)
+the start, as in docs/reference/measured.md). The fitness of a candidate is the mean tracking RMSE (deg or RPM)
 over ``episodes_per_eval`` random training episodes, fatigue on, drawn from a fixed set of seeds shared by every
 candidate (common random numbers): the fitness is a deterministic function of the gains, so one seed gives one
 result whatever the worker count. Episodes run in worker processes, each holding one env per scenario.
@@ -9,6 +9,7 @@ result whatever the worker count. Episodes run in worker processes, each holding
 
 from __future__ import annotations
 
+import json
 import math
 import multiprocessing
 import sys
@@ -31,7 +32,7 @@ START_GAINS: dict[str, PidGains] = {
     "horizontal": PidGains(kp=0.0078, ki=0.045, kd=0.0018),
     "cycling": PidGains(kp=0.105, ki=0.047, kd=0.0),
 }
-"""Default starting points of the search. Arm: the tuned vertical-elbow anchor of shared/reference/measured.md (a
+"""Default starting points of the search. Arm: the tuned vertical-elbow anchor of docs/reference/measured.md (a
 slightly different model). Cycling: de Sousa et al.'s (2016) Kp = 1.0 /(rad/s), Ki = 0.45 /rad, Kd = 0, in RPM
 (1 RPM = 0.1047 rad/s); a zero gain starts at its lower bound."""
 
@@ -83,8 +84,9 @@ class TuningResult:
 _WORKER_ENVS: dict[tuple[str, tuple[tuple[str, Any], ...]], Any] = {}
 
 
-def _env_key(scenario: str, env_kwargs: dict[str, Any]) -> tuple[str, tuple[tuple[str, Any], ...]]:
-    return scenario, tuple(sorted((k, tuple(v) if isinstance(v, list) else v) for k, v in env_kwargs.items()))
+def _env_key(scenario: str, env_kwargs: dict[str, Any]) -> tuple[str, str]:
+    """A hashable key of the env's settings (they nest: ``person`` is a mapping)."""
+    return scenario, json.dumps(env_kwargs, sort_keys=True, default=repr)
 
 
 def training_episode_options(env: Any, seed: int, rested: bool) -> dict[str, Any] | None:

@@ -5,7 +5,7 @@ long enough for the elbow to settle, recorded to MCAP like any episode. Identifi
 intensities on the simulated vertical arm and searches the two parameters that set how much a person's arm moves
 for a given intensity:
 
-- ``recruitable_fraction``: the muscle strength that full stimulation reaches (the model's 0.2 by default);
+- ``recruitable_fraction``: the muscle strength that full stimulation reaches (``person=nominal``'s by default);
 - ``recruitment_threshold``: the normalised intensity where recruitment starts (the calibrated ``current_min_ma``
   should sit at the motor threshold, so a good calibration gives a threshold near 0).
 
@@ -20,11 +20,10 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from fesrl.physiology.recruitment import Recruitment
-from fesrl.plants.fes_mujoco import PhysiologyConfig
+from fesrl.plants.person import nominal_person
 
 FRACTION_BOUNDS = (0.02, 1.0)
-"""Search range of ``recruitable_fraction`` (the model's default is 0.2)."""
+"""Search range of ``recruitable_fraction``."""
 
 THRESHOLD_BOUNDS = (0.0, 0.6)
 """Search range of the recruitment threshold, in normalised intensity."""
@@ -92,15 +91,16 @@ class ArmFit:
 def simulate_arm(intensity: np.ndarray, dt_s: float, recruitable_fraction: float, threshold: float) -> np.ndarray:
     """Elbow angle (deg) after each step of the vertical arm model driven by ``intensity`` ``(T, 1)`` or ``(T,)``.
 
-    The arm starts rested, at its unstimulated rest angle; fatigue is Riener's, as in the simulated scenarios.
+    The arm is the nominal person's (``fesrl.plants.person``) with these two values; it starts rested, at its
+    unstimulated rest angle.
     """
+    from fesrl.envs.scenarios import with_overrides
     from fesrl.plants.arm import ArmPlant
 
-    physiology = PhysiologyConfig(
-        recruitment=Recruitment(threshold=threshold, saturation=1.0, shape="linear"),
-        recruitable_fraction=recruitable_fraction,
+    person = with_overrides(
+        nominal_person(), recruitable_fraction=recruitable_fraction, recruitment_threshold=threshold
     )
-    plant = ArmPlant("vertical", physiology)
+    plant = ArmPlant("vertical", person)
     plant.reset(np.random.default_rng(0), randomize=False)
     u = np.asarray(intensity, dtype=np.float64).reshape(len(intensity), -1)
     return np.array([plant.apply(row, dt_s).values[0] for row in u])
@@ -131,7 +131,7 @@ def identify_arm(
     *,
     seed: int = 0,
     max_evaluations: int = 120,
-    start: tuple[float, float] = (0.2, 0.1),
+    start: tuple[float, float] | None = None,
 ) -> ArmFit:
     """Fit ``(recruitable_fraction, recruitment_threshold)`` to a calibration recording by CMA-ES.
 
@@ -141,9 +141,13 @@ def identify_arm(
         dt_s: control period of the recording in s.
         seed: CMA-ES seed (the same seed gives the same fit).
         max_evaluations: evaluation budget.
-        start: starting ``(fraction, threshold)``: the model's defaults.
+        start: starting ``(fraction, threshold)``; ``None``: the nominal person's.
     """
     import cma
+
+    if start is None:
+        arm = nominal_person().arm
+        start = (arm.reachable_fraction, arm.recruitment.threshold)
 
     angle_deg = np.asarray(angle_deg, dtype=np.float64)
     if len(angle_deg) != len(intensity) or len(angle_deg) < 2:

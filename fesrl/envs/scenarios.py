@@ -2,20 +2,25 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, replace
+from typing import Any
 
 from fesrl.envs.fes_env import FesEnv
 from fesrl.envs.tasks import TaskSpec, arm_task, cycling_task
 from fesrl.envs.trajectories import RandomTrajectoryConfig
 from fesrl.physiology.fatigue import FATIGUE_MODELS, RienerParams
 from fesrl.physiology.recruitment import Recruitment
-from fesrl.plants.fes_mujoco import PhysiologyConfig
+from fesrl.plants.person import LimbSettings, Person, resolve_person
 from fesrl.stim.limits import StimulationLimits
+
+KEEP = object()
+"""Marks a ``with_overrides`` argument left out (``fatigue=None`` means no fatigue)."""
 
 
 @dataclass(frozen=True)
 class ScenarioDefaults:
-    """What differs between scenarios.
+    """What differs between scenarios (the person's physiology lives in ``fesrl.plants.person``).
 
     Attributes:
         control_period_s: default time between actions. Arm: 0.1 s (10 Hz): the FES activation time constant is
@@ -23,122 +28,130 @@ class ScenarioDefaults:
             Cycling: 0.05 s (20 Hz): at 50 RPM the crank turns 15 deg per step against 70-100 deg wide
             stimulation windows (de Sousa's PID used 50 Hz; 20 Hz keeps the learner's episodes at 1800 steps).
         training_targets: range of random training targets (deg or RPM), within what the plant can reach.
-        recruitment: default recruitment curve of every channel.
-        recruitable_fraction: default fraction of each stimulated muscle that FES reaches.
         observation_bounds: observation space bounds (physical units).
     """
 
     control_period_s: float
     training_targets: RandomTrajectoryConfig
-    recruitment: Recruitment
-    recruitable_fraction: float
     observation_bounds: tuple[tuple[float, ...], tuple[float, ...]]
 
 
-def _arm_defaults(low_deg: float, high_deg: float) -> ScenarioDefaults:
-    from fesrl.plants.arm import ARM_RECRUITABLE_FRACTION, ARM_RECRUITMENT
-
-    return ScenarioDefaults(
-        control_period_s=0.1,
-        training_targets=RandomTrajectoryConfig(low=low_deg, high=high_deg),
-        recruitment=ARM_RECRUITMENT,
-        recruitable_fraction=ARM_RECRUITABLE_FRACTION,
-        observation_bounds=((-20.0, -3000.0, 0.0), (150.0, 3000.0, 130.0)),
-    )
+ARM_OBSERVATION_BOUNDS = ((-20.0, -3000.0, 0.0), (150.0, 3000.0, 130.0))
 
 
 def scenario_defaults(scenario: str) -> ScenarioDefaults:
     """Defaults of ``scenario`` (``vertical``, ``horizontal`` or ``cycling``)."""
-    if scenario == "vertical":
-        return _arm_defaults(25.0, 100.0)  # unstimulated rest ~31 deg; ~107 deg at full intensity, rested
-    if scenario == "horizontal":
-        return _arm_defaults(15.0, 110.0)  # triceps reach the 0 deg limit, biceps ~114 deg
+    if scenario == "vertical":  # the relaxed arm hangs at ~6 deg; the rested arm reaches ~110 deg at full intensity
+        return ScenarioDefaults(0.1, RandomTrajectoryConfig(low=15.0, high=100.0), ARM_OBSERVATION_BOUNDS)
+    if scenario == "horizontal":  # triceps reach the 0 deg limit, biceps ~114 deg
+        return ScenarioDefaults(0.1, RandomTrajectoryConfig(low=15.0, high=110.0), ARM_OBSERVATION_BOUNDS)
     if scenario == "cycling":
-        from fesrl.plants.cycling import CYCLING_RECRUITABLE_FRACTION, CYCLING_RECRUITMENT
-
         return ScenarioDefaults(
             control_period_s=0.05,
             training_targets=RandomTrajectoryConfig(low=25.0, high=50.0, hold_s=(5.0, 15.0), ramp_s=(1.0, 6.0)),
-            recruitment=CYCLING_RECRUITMENT,
-            recruitable_fraction=CYCLING_RECRUITABLE_FRACTION,
             observation_bounds=((0.0, -300.0, -20.0), (360.0, 300.0, 100.0)),
         )
     raise ValueError(f"unknown scenario {scenario!r}; choose one of 'vertical', 'horizontal', 'cycling'")
 
 
-def make_env(
-    scenario: str,
+def with_overrides(
+    person: Person,
     *,
-    fatigue: str | None = "riener",
-    control_period_s: float | None = None,
-    episode_s: float = 90.0,
-    activation_time_constant_s: float = 0.26,
+    fatigue: str | object | None = KEEP,
+    activation_time_constant_s: float | None = None,
     recruitment_threshold: float | None = None,
     recruitment_saturation: float | None = None,
     recruitment_shape: str | None = None,
     recruitable_fraction: float | None = None,
-    riener_mu_min: float = RienerParams.mu_min,
-    riener_t_fat_s: float = RienerParams.t_fat_s,
-    riener_t_rec_s: float = RienerParams.t_rec_s,
+    riener_mu_min: float | None = None,
+    riener_t_fat_s: float | None = None,
+    riener_t_rec_s: float | None = None,
+    fatigue_drive: str | None = None,
+) -> Person:
+    """``person`` with single values replaced (``None`` keeps the person's); the recruitment ones act on both limbs.
+
+    ``fatigue`` takes ``"riener"``, ``"3cc"``, ``"none"`` or ``None`` (no fatigue); leave it out to keep the person's.
+    """
+    fatigue_settings = person.fatigue
+    if fatigue is not KEEP:
+        if fatigue not in FATIGUE_MODELS and fatigue != "none":
+            raise ValueError(f"unknown fatigue model {fatigue!r}; choose one of 'riener', '3cc', None")
+        fatigue_settings = replace(fatigue_settings, model="none" if fatigue is None else str(fatigue))
+    riener = fatigue_settings.riener
+    riener = RienerParams(
+        mu_min=riener.mu_min if riener_mu_min is None else riener_mu_min,
+        t_fat_s=riener.t_fat_s if riener_t_fat_s is None else riener_t_fat_s,
+        t_rec_s=riener.t_rec_s if riener_t_rec_s is None else riener_t_rec_s,
+    )
+    fatigue_settings = replace(
+        fatigue_settings, riener=riener, drive=fatigue_settings.drive if fatigue_drive is None else fatigue_drive
+    )
+
+    def limb(settings: LimbSettings) -> LimbSettings:
+        curve = settings.recruitment
+        curve = Recruitment(
+            threshold=curve.threshold if recruitment_threshold is None else recruitment_threshold,
+            saturation=curve.saturation if recruitment_saturation is None else recruitment_saturation,
+            shape=curve.shape if recruitment_shape is None else recruitment_shape,
+        )
+        fraction = settings.reachable_fraction if recruitable_fraction is None else recruitable_fraction
+        return replace(settings, recruitment=curve, reachable_fraction=fraction)
+
+    tau = person.activation_time_constant_s if activation_time_constant_s is None else activation_time_constant_s
+    return replace(
+        person,
+        activation_time_constant_s=tau,
+        fatigue=fatigue_settings,
+        arm=limb(person.arm),
+        legs=limb(person.legs),
+    )
+
+
+def make_env(
+    scenario: str,
+    *,
+    person: Person | str | Mapping[str, Any] | None = None,
+    control_period_s: float | None = None,
+    episode_s: float = 90.0,
     random_initial_fitness: float = 0.6,
-    fatigue_drive: str = "muscle",
+    crank_load_nm_s_rad: float | None = None,
     max_intensity: float | tuple[float, ...] = 1.0,
     max_slew_per_s: float | None = None,
     error_scale: float = 2.0,
     stimulation_change_weight: float = 0.0,
+    **person_overrides: Any,
 ) -> FesEnv:
     """Build the simulated ``scenario`` env.
 
     Args:
         scenario: ``vertical``, ``horizontal`` or ``cycling``.
-        fatigue: ``"riener"``, ``"3cc"`` or ``None``.
+        person: the simulated person: a preset name (``"nominal"``, the default), a mapping of ``Person`` values
+            (as in ``configs/person/*.yaml``) or a ``Person``.
         control_period_s: time between actions in s; ``None`` for the scenario's default.
         episode_s: random training episode length in s.
-        activation_time_constant_s: FES activation time constant in s.
-        recruitment_threshold: normalised intensity below which nothing is recruited (``None``: default).
-        recruitment_saturation: normalised intensity of full recruitment (``None``: default).
-        recruitment_shape: ``"linear"`` or ``"smoothstep"`` (``None``: default).
-        recruitable_fraction: fraction of each stimulated muscle FES reaches (``None``: default).
-        riener_mu_min: Riener model's minimal fitness.
-        riener_t_fat_s: Riener fatigue time constant in s.
-        riener_t_rec_s: Riener recovery time constant in s.
         random_initial_fitness: lowest fitness of a random training episode's initial state (1 = rested).
-        fatigue_drive: ``"muscle"`` (whole-muscle activation drives fatigue, as in the paper) or ``"pool"``
-            (the recruited pool's activation: much faster fatigue).
+        crank_load_nm_s_rad: cycling only: viscous trainer load on the crank in N m s/rad (``None``: the plant's
+            ``CRANK_LOAD_NM_S_RAD``).
         max_intensity: safety-gate ceiling, normalised, per channel or for all.
         max_slew_per_s: safety-gate slew limit in intensity per s, or ``None``.
         error_scale: tracking error (deg or RPM) that costs one reward unit.
         stimulation_change_weight: weight of the optional reward cost on ``mean|a[t] - a[t-1]|`` (0: the paper's).
+        person_overrides: single person values on top of ``person`` (``with_overrides``: ``fatigue``,
+            ``recruitable_fraction``, ``recruitment_threshold``, ``riener_t_fat_s``, ...).
     """
-    if fatigue not in FATIGUE_MODELS and fatigue != "none":
-        raise ValueError(f"unknown fatigue model {fatigue!r}; choose one of 'riener', '3cc', None")
     defaults = scenario_defaults(scenario)
-    curve = defaults.recruitment
-    recruitment = Recruitment(
-        threshold=curve.threshold if recruitment_threshold is None else recruitment_threshold,
-        saturation=curve.saturation if recruitment_saturation is None else recruitment_saturation,
-        shape=curve.shape if recruitment_shape is None else recruitment_shape,
-    )
-    physiology = PhysiologyConfig(
-        fatigue=None if fatigue == "none" else fatigue,
-        activation_time_constant_s=activation_time_constant_s,
-        riener=RienerParams(mu_min=riener_mu_min, t_fat_s=riener_t_fat_s, t_rec_s=riener_t_rec_s),
-        three_compartment=None,
-        recruitment=recruitment,
-        recruitable_fraction=defaults.recruitable_fraction if recruitable_fraction is None else recruitable_fraction,
-        random_initial_fitness=random_initial_fitness,
-        fatigue_drive=fatigue_drive,
-    )
+    body = with_overrides(resolve_person(person), **person_overrides)
     task: TaskSpec
     if scenario == "cycling":
-        from fesrl.plants.cycling import CyclingPlant
+        from fesrl.plants.cycling import CRANK_LOAD_NM_S_RAD, CyclingPlant
 
-        plant = CyclingPlant(physiology)
+        load = CRANK_LOAD_NM_S_RAD if crank_load_nm_s_rad is None else crank_load_nm_s_rad
+        plant = CyclingPlant(body, crank_load_nm_s_rad=load, random_initial_fitness=random_initial_fitness)
         task = cycling_task(error_scale, stimulation_change_weight)
     else:
         from fesrl.plants.arm import ArmPlant
 
-        plant = ArmPlant(scenario, physiology)  # type: ignore[arg-type]
+        plant = ArmPlant(scenario, body, random_initial_fitness=random_initial_fitness)  # type: ignore[arg-type]
         task = arm_task(scenario, error_scale, stimulation_change_weight)
     limits = StimulationLimits(
         max_intensity=tuple(max_intensity) if isinstance(max_intensity, list | tuple) else max_intensity,

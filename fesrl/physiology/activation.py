@@ -1,7 +1,7 @@
 """First-order muscle activation dynamics under FES: ``dA/dt = (u - A) / T_a``.
 
 FES-evoked contractions are slower than voluntary ones; cocofest's Veltink-1992 model uses ``T_a = 0.26 s``
-(reference/physiology.md), whereas MuJoCo's default muscle dynamics use 10 ms / 40 ms.
+(docs/reference/physiology.md), whereas MuJoCo's default muscle dynamics use 10 ms / 40 ms.
 """
 
 from __future__ import annotations

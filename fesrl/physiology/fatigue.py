@@ -33,7 +33,7 @@ class FatigueModel(Protocol):
 class RienerParams:
     """Riener/Veltink fitness model ``dmu/dt = (mu_min - mu) A / T_fat + (1 - mu)(1 - A) / T_rec``.
 
-    Defaults from Riener et al. (1996) as used in FES simulation (reference/physiology.md). At a fixed 50 Hz pulse
+    Defaults from Riener et al. (1996) as used in FES simulation (docs/reference/physiology.md). At a fixed 50 Hz pulse
     rate Riener's frequency factor lambda(f) is a constant and absorbed into ``t_fat_s``.
     """
 
@@ -88,7 +88,7 @@ class RienerFatigue:
 class ThreeCompartmentParams:
     """3CC-r model rates (Xia & Frey-Law 2008, with the rest-recovery factor ``r`` of Looft et al. 2018).
 
-    Defaults are the generic set of reference/physiology.md; elbow flexors use ``F=0.01703, R=0.00494, r=4.68``,
+    Defaults are the generic set of docs/reference/physiology.md; elbow flexors use ``F=0.01703, R=0.00494, r=4.68``,
     extensors ``F=0.01559, R=0.00125, r=25.52``, knee extensors ``F=0.00825, R=0.00076, r=14.85`` (all per s).
     """
 

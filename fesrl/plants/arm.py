@@ -17,9 +17,9 @@ from typing import Literal
 import mujoco
 import numpy as np
 
-from fesrl.physiology.recruitment import Recruitment
 from fesrl.plants.fes_mujoco import FesMujocoPlant, PhysiologyConfig
 from fesrl.plants.mujoco_muscles import drive_muscles_directly
+from fesrl.plants.person import Person, nominal_person
 
 Plane = Literal["vertical", "horizontal"]
 
@@ -28,14 +28,8 @@ BICEPS_GROUP = ("BIClong", "BICshort", "BRA")
 TRICEPS_GROUP = ("TRIlong", "TRIlat", "TRImed")
 ARM_MEASUREMENTS = ("elbow_angle_deg", "elbow_velocity_deg_s")
 
-ARM_RECRUITMENT = Recruitment(threshold=0.1, saturation=1.0, shape="linear")
-"""Default recruitment of both arm channels: linear above a 0.1 threshold (see ``ARM_RECRUITABLE_FRACTION``)."""
-
-ARM_RECRUITABLE_FRACTION = 0.2
-"""Fraction of each stimulated muscle's force that full surface FES recruits. The bare myoelbow muscles are far
-stronger than its forearm's weight (biceps group at activation 0.125 holds 94 deg); 0.2 with a linear curve makes the
-steady vertical angle rise gradually from about 31 deg (rest) to about 110 deg over the intensity range
-(``tests/integration/test_arm_physiology.py`` checks the span and the largest step)."""
+ARM_MUSCLE_ROLES = {"biceps": ("elbow_flexors",) * 3, "triceps": ("elbow_extensors",) * 3}
+"""3CC-r muscle group of each muscle a channel stimulates (``fesrl.plants.person``)."""
 
 
 def myoelbow_path() -> str:
@@ -44,13 +38,38 @@ def myoelbow_path() -> str:
     return str(root)
 
 
-def load_arm_model(plane: Plane) -> mujoco.MjModel:
-    """Compile the elbow for ``plane`` with direct-drive muscles; one fresh model per call."""
+FOREARM_BODY = "r_ulna_radius_hand"
+PASSIVE_FORCE_PARAM = 7
+"""Index of ``fpmax`` (passive force at ``lmax``, in units of F0) in a MuJoCo muscle's ``biasprm`` (MuJoCo docs)."""
+
+
+def load_arm_model(
+    plane: Plane,
+    flexor_passive_scale: float = 1.0,
+    extensor_passive_scale: float = 1.0,
+    forearm_mass_kg: float | None = None,
+) -> mujoco.MjModel:
+    """Compile the elbow for ``plane`` with direct-drive muscles; one fresh model per call.
+
+    Args:
+        plane: ``vertical`` or ``horizontal``.
+        flexor_passive_scale: factor on the passive force (``fpmax``) of the biceps group; 1 = myoelbow as shipped.
+        extensor_passive_scale: the same for the triceps group.
+        forearm_mass_kg: mass of the forearm-and-hand body in kg (its inertia scales with it); ``None`` keeps the
+            model's 1.53 kg.
+    """
     if plane not in ("vertical", "horizontal"):
         raise ValueError(f"arm plane must be 'vertical' or 'horizontal', got {plane!r}")
     spec = mujoco.MjSpec.from_file(myoelbow_path())
     drive_muscles_directly(spec)
     strip_for_speed(spec)
+    for actuator in spec.actuators:
+        flexor = actuator.name in BICEPS_GROUP
+        actuator.biasprm[PASSIVE_FORCE_PARAM] *= flexor_passive_scale if flexor else extensor_passive_scale
+    if forearm_mass_kg is not None:
+        forearm = spec.body(FOREARM_BODY)
+        forearm.inertia = forearm.inertia * (forearm_mass_kg / forearm.mass)
+        forearm.mass = forearm_mass_kg
     if plane == "horizontal":
         for body in spec.bodies:
             body.gravcomp = 1.0
@@ -80,8 +99,11 @@ class ArmPlant(FesMujocoPlant):
 
     Args:
         plane: ``vertical`` (1 channel: biceps) or ``horizontal`` (2 channels: biceps, triceps).
-        physiology: physiology settings; ``None`` uses the arm defaults above.
+        person: the simulated person (``None``: ``person=nominal``): passive force and forearm mass, and the
+            physiology unless ``physiology`` is given.
+        physiology: physiology settings that replace the person's (e.g. an emulated person's recruitment).
         initial_angle_range_deg: range of random initial elbow angles.
+        random_initial_fitness: lowest fitness of a random training episode's initial state.
     """
 
     measurement_names = ARM_MEASUREMENTS
@@ -89,18 +111,20 @@ class ArmPlant(FesMujocoPlant):
     def __init__(
         self,
         plane: Plane,
+        person: Person | None = None,
         physiology: PhysiologyConfig | None = None,
-        initial_angle_range_deg: tuple[float, float] = (20.0, 110.0),
+        initial_angle_range_deg: tuple[float, float] = (0.0, 110.0),
+        random_initial_fitness: float = 0.6,
     ) -> None:
-        model = load_arm_model(plane)
-        if plane == "vertical":
-            channels, groups = ("biceps",), (BICEPS_GROUP,)
-        else:
-            channels, groups = ("biceps", "triceps"), (BICEPS_GROUP, TRICEPS_GROUP)
-        physiology = physiology or PhysiologyConfig(
-            recruitment=ARM_RECRUITMENT, recruitable_fraction=ARM_RECRUITABLE_FRACTION
-        )
+        person = person or nominal_person()
+        arm = person.arm
+        model = load_arm_model(plane, arm.flexor_passive_scale, arm.extensor_passive_scale, arm.forearm_mass_kg)
+        channels = ("biceps",) if plane == "vertical" else ("biceps", "triceps")
+        groups = tuple(BICEPS_GROUP if channel == "biceps" else TRICEPS_GROUP for channel in channels)
+        roles = tuple(role for channel in channels for role in ARM_MUSCLE_ROLES[channel])
+        physiology = physiology or person.physiology("arm", roles, random_initial_fitness)
         super().__init__(model, channels, groups, physiology)
+        self.person = person
         self.plane = plane
         self._joint = model.joint(ELBOW_JOINT)
         self._qpos = int(self._joint.qposadr[0])

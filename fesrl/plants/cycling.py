@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from fesrl.physiology.recruitment import Recruitment
 from fesrl.plants.cycling_model import (
     CHANNEL_NAMES,
     cadence_rpm,
@@ -16,15 +15,10 @@ from fesrl.plants.cycling_model import (
     set_pose_at_crank_angle,
 )
 from fesrl.plants.fes_mujoco import FesMujocoPlant, PhysiologyConfig
+from fesrl.plants.person import Person, nominal_person
 
-CYCLING_RECRUITMENT = Recruitment(threshold=0.1, saturation=1.0, shape="linear")
-"""Recruitment of every cycling channel: linear above a 0.1 threshold."""
-
-CYCLING_RECRUITABLE_FRACTION = 1.0
-"""Fraction of each stimulated leg muscle that full intensity recruits. With FES activation dynamics (0.26 s) the
-muscles lag their 70-100 deg windows, so the whole muscle is needed: with the selection pattern at constant
-intensity, fatigue off, the crank holds about 27 / 40 / 46 / 55 RPM at intensity 0.3 / 0.5 / 0.7 / 1.0
-(``tests/integration/test_cycling_physiology.py``)."""
+CYCLING_MUSCLE_ROLES = {"rect_fem": "knee_extensors", "glut_max": "generic", "hamstrings": "generic"}
+"""3CC-r muscle group of each stimulated muscle (``fesrl.plants.person``)."""
 
 CRANK_LOAD_NM_S_RAD = 0.5
 """Viscous trainer load on the crank in N m s/rad (about 2 N m at 40 RPM); our assumption. The model's crank is
@@ -39,7 +33,9 @@ class CyclingPlant(FesMujocoPlant):
     """FES cycling on a recumbent trike with a viscous trainer load.
 
     Args:
-        physiology: physiology settings (``None``: the cycling defaults above).
+        person: the simulated person (``None``: ``person=nominal``); its ``legs`` settings apply.
+        physiology: physiology settings that replace the person's.
+        random_initial_fitness: lowest fitness of a random training episode's initial state.
         crank_load_nm_s_rad: viscous crank load in N m s/rad (``CRANK_LOAD_NM_S_RAD``); 0 is the frictionless,
             unloaded crank.
     """
@@ -47,12 +43,17 @@ class CyclingPlant(FesMujocoPlant):
     measurement_names = ("crank_angle_deg", "cadence_rpm")
 
     def __init__(
-        self, physiology: PhysiologyConfig | None = None, crank_load_nm_s_rad: float = CRANK_LOAD_NM_S_RAD
+        self,
+        person: Person | None = None,
+        physiology: PhysiologyConfig | None = None,
+        crank_load_nm_s_rad: float = CRANK_LOAD_NM_S_RAD,
+        random_initial_fitness: float = 0.6,
     ) -> None:
         model = load_cycling_model(crank_damping_nm_s_rad=crank_load_nm_s_rad)
-        physiology = physiology or PhysiologyConfig(
-            recruitment=CYCLING_RECRUITMENT, recruitable_fraction=CYCLING_RECRUITABLE_FRACTION
-        )
+        person = person or nominal_person()
+        roles = tuple(CYCLING_MUSCLE_ROLES[name.rsplit("_", 1)[0]] for name in CHANNEL_NAMES)
+        physiology = physiology or person.physiology("legs", roles, random_initial_fitness)
+        self.person = person
         super().__init__(model, CHANNEL_NAMES, tuple((name,) for name in CHANNEL_NAMES), physiology)
 
     def _measure_values(self) -> np.ndarray:

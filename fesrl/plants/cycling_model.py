@@ -57,7 +57,8 @@ muscles' force-velocity curve limits it), so cadence control needs one. de Sousa
 (``gear_load`` actuator, CyclingLibrary/gear_load_v2.m)."""
 
 # de Sousa et al. (2016) stimulation windows for the right leg, (start, end) crank angle in deg, in channel order of
-# the muscles; the left leg's windows are the right's plus 180 deg. Source: cycling.md / CyclingLibrary/profile.m.
+# the muscles; the left leg's windows are the right's plus 180 deg.
+# Source: docs/reference/cycling.md / CyclingLibrary/profile.m.
 RIGHT_WINDOWS_DEG: dict[str, tuple[float, float]] = {
     "rect_fem": (300.0, 40.0),
     "glut_max": (30.0, 100.0),

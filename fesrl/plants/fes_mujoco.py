@@ -8,12 +8,12 @@ advances at the period's mean activation; MuJoCo gets ``ctrl = recruitable_fract
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import mujoco
 import numpy as np
 
-from fesrl.physiology.activation import ACTIVATION_TIME_CONSTANT_S, advance_activation
+from fesrl.physiology.activation import advance_activation
 from fesrl.physiology.fatigue import FatigueModel, RienerParams, ThreeCompartmentParams, make_fatigue
 from fesrl.physiology.recruitment import Recruitment, recruit_channels
 from fesrl.plants.base import Measurement
@@ -22,32 +22,31 @@ from fesrl.plants.mujoco_muscles import actuator_ids
 
 @dataclass(frozen=True)
 class PhysiologyConfig:
-    """Physiology settings of a simulated plant (keyword arguments of ``gymnasium.make``).
+    """Physiology settings of a simulated plant, as ``fesrl.plants.person.Person.physiology`` builds them (the
+    person is the one source of their values).
 
     Attributes:
-        fatigue: ``"riener"`` (default), ``"3cc"`` or ``None`` (no fatigue).
-        activation_time_constant_s: ``T_a`` of the activation dynamics in s (cocofest's 0.26 s).
+        fatigue: ``"riener"``, ``"3cc"`` or ``None`` (no fatigue).
+        activation_time_constant_s: ``T_a`` of the activation dynamics in s.
         riener: Riener model parameters.
-        three_compartment: 3CC-r parameters, one set for all muscles or one per muscle.
+        three_compartment: 3CC-r parameters, one set for all muscles or one per stimulated muscle.
         recruitment: recruitment curve per channel (one for all, or a tuple with one per channel).
         recruitable_fraction: fraction of each stimulated muscle's maximal force that full recruitment reaches
             (one value for all, or one per muscle of ``stimulated_muscles``).
         random_initial_fitness: lowest fitness drawn for a randomised initial state (1 = always rested).
-        fatigue_drive: what activation drives fatigue. ``"muscle"`` (default): the whole muscle's activation,
-            ``recruitable_fraction * A``, as in the paper, whose OpenSim muscles fatigued on their own activation
-            (Wannawas et al. 2021, ref. [6] of the paper). ``"pool"``: the recruited pool's activation ``A``, as if
-            the recruited fibres fatigued alone at Riener's full-activation rates; on the arm this exhausts the
-            biceps within about two minutes of mid-range holding (fitness 0.22 after 150 s of the ``ramp`` test).
+        fatigue_drive: what activation drives fatigue. ``"pool"``: the recruited pool's activation ``A`` (the
+            fibres FES recruits are the ones that tire). ``"muscle"``: the whole muscle's, ``recruitable_fraction *
+            A``, which slows fatigue by that fraction.
     """
 
-    fatigue: str | None = "riener"
-    activation_time_constant_s: float = ACTIVATION_TIME_CONSTANT_S
-    riener: RienerParams = field(default_factory=RienerParams)
-    three_compartment: ThreeCompartmentParams | tuple[ThreeCompartmentParams, ...] | None = None
-    recruitment: Recruitment | tuple[Recruitment, ...] = field(default_factory=Recruitment)
-    recruitable_fraction: float | tuple[float, ...] = 1.0
-    random_initial_fitness: float = 0.6
-    fatigue_drive: str = "muscle"
+    fatigue: str | None
+    activation_time_constant_s: float
+    riener: RienerParams
+    three_compartment: ThreeCompartmentParams | tuple[ThreeCompartmentParams, ...] | None
+    recruitment: Recruitment | tuple[Recruitment, ...]
+    recruitable_fraction: float | tuple[float, ...]
+    random_initial_fitness: float
+    fatigue_drive: str
 
     def __post_init__(self) -> None:
         if self.fatigue_drive not in ("muscle", "pool"):

@@ -19,7 +19,7 @@ import numpy as np
 def drive_muscles_directly(spec: mujoco.MjSpec) -> list[str]:
     """Turn every muscle actuator of ``spec`` into a direct-drive one (``dyntype=none``, ctrl in [0, 1]).
 
-    Lengthranges stay as the model gives them (``mj_setLengthRange`` at run time is unreliable; DESIGN.md).
+    Lengthranges stay as the model gives them (``mj_setLengthRange`` at run time is unreliable; docs/DESIGN.md).
 
     Returns:
         names of the converted actuators, in actuator order.

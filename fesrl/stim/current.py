@@ -44,13 +44,13 @@ class DeviceCurrentLimits:
 REHASTIM1 = DeviceCurrentLimits(
     "RehaStim 1", sm1.MAX_CURRENT_MA, sm1.CURRENT_STEP_MA, sm1.MIN_PULSE_WIDTH_US, sm1.MAX_PULSE_WIDTH_US
 )
-"""0-126 mA in 2 mA steps, pulse width 20-500 us (reference/sciencemode.md, ScienceMode 1 "Device limits")."""
+"""0-126 mA in 2 mA steps, pulse width 20-500 us (docs/reference/sciencemode.md, ScienceMode 1 "Device limits")."""
 REHASTIM2_CURRENT_STEP_MA = 1
-"""StartChannelListMode carries the current as one byte in whole mA (reference/sciencemode.md, command 32)."""
+"""StartChannelListMode carries the current as one byte in whole mA (docs/reference/sciencemode.md, command 32)."""
 REHASTIM2 = DeviceCurrentLimits(
     "RehaStim 2", sm2.MAX_CURRENT_MA, REHASTIM2_CURRENT_STEP_MA, sm2.MIN_PULSE_WIDTH_US, sm2.MAX_PULSE_WIDTH_US
 )
-"""0-130 mA in 1 mA steps, pulse width 20-500 us (reference/sciencemode.md, command 32; pysciencemode for 20 us)."""
+"""0-130 mA in 1 mA steps, pulse width 20-500 us (docs/reference/sciencemode.md, command 32; pysciencemode: 20 us)."""
 
 
 @dataclass(frozen=True)

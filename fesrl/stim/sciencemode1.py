@@ -1,4 +1,4 @@
-"""RehaStim 1 "ScienceMode" codec: pure bytes in, bytes out (reference/sciencemode.md, "ScienceMode 1").
+"""RehaStim 1 "ScienceMode" codec: pure bytes in, bytes out (docs/reference/sciencemode.md, "ScienceMode 1").
 
 Host to device, every packet is a bit stream of 7-bit groups packed MSB first: the first byte has bit 7 set, every
 later byte bit 7 clear. A 2-bit ``Ident`` names the command. Device to host, each command is answered by one

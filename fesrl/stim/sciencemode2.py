@@ -1,4 +1,4 @@
-"""RehaStim 2 "ScienceMode2" codec: typed packets to bytes and back (reference/sciencemode.md, "ScienceMode 2").
+"""RehaStim 2 "ScienceMode2" codec: typed packets to bytes and back (docs/reference/sciencemode.md, "ScienceMode 2").
 
 Framing, stuffing and CRC live in ``sciencemode2_framing``; here are the commands, their payloads and limits.
 Every packet carries a packet number: the host increments it, the device echoes it in its answer. Both sides are

@@ -1,4 +1,4 @@
-"""RehaStim 2 "ScienceMode2" framing: start/stop bytes, byte stuffing, CRC-8 (reference/sciencemode.md, ScienceMode 2).
+"""RehaStim 2 "ScienceMode2" framing: start/stop bytes, byte stuffing, CRC-8 (docs/reference/sciencemode.md, SM 2).
 
 A packet on the wire is ``F0 | 81 CRC^55 | 81 LEN^55 | payload | 0F``. The payload (packet number, command, data)
 is byte-stuffed: each ``F0``, ``0F``, ``81`` or ``55`` is sent as ``81`` and the byte XOR ``55``. CRC-8 (polynomial

@@ -107,7 +107,7 @@ def test_cfg_job_prints_the_config(tmp_path: Path) -> None:
         (["controller.agent.gamma=1.5"], "controller.agent"),
         (["controller.default_gains.vertical.kp=1"], "controller.default_gains"),
         (["controller=pid", "task.trajectory=nofile.csv"], "task.trajectory=nofile.csv: no such file"),
-        (["controller=pid", "scenario.env.fatigue=sleepy"], "scenario.env.fatigue='sleepy' is not one of"),
+        (["controller=pid", "person.fatigue.model=sleepy"], "fatigue.model='sleepy' is not one of"),
     ],
 )
 def test_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path: Path, args: list[str], message: str) -> None:

@@ -43,5 +43,5 @@ def test_cadence_rises_with_intensity_and_constraints_hold() -> None:
 
 def test_fatigue_slows_the_crank_at_constant_stimulation() -> None:
     env = gym.make("fesrl/Cycling-v0", fatigue="riener")
-    cadence = ride(env, 0.8, 90.0)
+    cadence = ride(env, 0.8, 150.0)
     assert cadence[-400:].mean() < cadence[100:500].mean() - 3.0

@@ -75,7 +75,7 @@ def test_test_trajectory_sets_episode_length_and_starts_at_rest() -> None:
     env = gym.make("fesrl/ArmVertical-v0")
     obs, info = env.reset(seed=0, options={"trajectory": "square_70_20"})
     assert env.unwrapped.trajectory_name == "square_70_20"
-    assert 28.0 < obs[0] < 35.0 and abs(obs[1]) < 1.0  # settled at rest
+    assert 0.0 <= obs[0] <= 10.0 and abs(obs[1]) < 1.0  # settled at rest, near full extension
     assert np.all(info["fitness"] == 1.0)  # rested
     assert round(180.0 / env.unwrapped.dt) == env.unwrapped._steps_left
 

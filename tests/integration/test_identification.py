@@ -23,9 +23,9 @@ def test_identification_recovers_strength_and_threshold():
     true_fraction, true_threshold = 0.32, 0.18
     recorded = simulate_arm(u, dt, true_fraction, true_threshold)
     recorded = recorded + np.random.default_rng(0).normal(0.0, 0.3, size=recorded.shape)  # IMU noise, deg
-    fit = identify_arm(u, recorded, dt, seed=0, max_evaluations=60)
+    fit = identify_arm(u, recorded, dt, seed=0, max_evaluations=120)
     assert fit.rmse_deg < 1.0 < fit.initial_rmse_deg
     assert fit.recruitable_fraction == pytest.approx(true_fraction, rel=0.15)
     assert fit.recruitment_threshold == pytest.approx(true_threshold, abs=0.04)
-    again = identify_arm(u, recorded, dt, seed=0, max_evaluations=60)
+    again = identify_arm(u, recorded, dt, seed=0, max_evaluations=120)
     assert again == fit  # same seed, same fit

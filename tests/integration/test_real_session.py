@@ -29,7 +29,7 @@ reader thread for longer than that, which (correctly) ends the session. The stal
 tests/unit/test_hardware_plant.py."""
 SHORT_CALIBRATION = [*TOLERANT,
     "scenario.env.episode_s=4", "scenario.finetune.episodes=2", "scenario.finetune.episode_s=3",
-    "scenario.calibration.levels=[0.2,0.5,0.3]", "scenario.calibration.hold_s=1", "scenario.calibration.rest_s=0.5",
+    "scenario.calibration.levels=[0.2,0.35,0.3]", "scenario.calibration.hold_s=1", "scenario.calibration.rest_s=0.5",
     "scenario.identification.max_evaluations=12",
 ]  # fmt: skip
 SHORT_SESSION = [*SHORT_CALIBRATION, "controller.train.episodes=2", "controller.agent.updates_per_episode=20",
@@ -101,7 +101,7 @@ def client(protocol: str, emulator: Emulator, command: str, run_dir: Path, *extr
 
 def trajectory_csv(tmp_path: Path, duration_s: float) -> Path:
     path = tmp_path / "trajectory.csv"
-    path.write_text(f"time_s,target\n0,40\n{duration_s / 2},60\n{duration_s},60\n")
+    path.write_text(f"time_s,target\n0,20\n{duration_s / 2},40\n{duration_s},40\n")  # the relaxed arm hangs at ~6 deg
     return path
 
 
@@ -227,6 +227,7 @@ def test_identification_through_the_devices_recovers_the_emulated_persons_arm(tm
     from hydra import compose, initialize_config_module
 
     from fesrl.emulate import EmulatedPerson, PersonConfig
+    from fesrl.plants.person import nominal_person
     from fesrl.real_session import calibrate_and_identify, hardware_plant, real_env
 
     person = PersonConfig(strength=1.5, threshold_ma=18.0, saturation_ma=40.0)
@@ -234,12 +235,12 @@ def test_identification_through_the_devices_recovers_the_emulated_persons_arm(tm
         with initialize_config_module(config_module="fesrl.configs", version_base="1.3"):
             cfg = compose("config", [*emulated.client_overrides().split(), "scenario=real", "stimulator=rehastim2",
                                      "controller=pid", "command=train", *TOLERANT[:1],
-                                     "scenario.calibration.levels=[0.3,0.45,0.6,0.75,0.5]",
+                                     "scenario.calibration.levels=[0.3,0.35,0.4,0.45,0.35]",
                                      "scenario.calibration.hold_s=1.5",
-                                     "scenario.identification.max_evaluations=60"])  # fmt: skip
+                                     "scenario.identification.max_evaluations=120"])  # fmt: skip
         with hardware_plant(cfg, tmp_path) as plant:
             fit = calibrate_and_identify(cfg, real_env(cfg, plant), tmp_path)
     # The config maps intensity (0, 1] to 10..40 mA: the person's 18 mA threshold sits at (18 - 10) / 30.
-    assert fit.recruitable_fraction == pytest.approx(0.2 * 1.5, rel=0.1)
+    assert fit.recruitable_fraction == pytest.approx(nominal_person().arm.reachable_fraction * 1.5, rel=0.1)
     assert fit.recruitment_threshold == pytest.approx((18 - 10) / 30, abs=0.03)
     assert fit.rmse_deg < 0.5 * fit.initial_rmse_deg

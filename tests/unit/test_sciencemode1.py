@@ -28,7 +28,7 @@ from fesrl.stim.sciencemode1 import (
     limit_violations,
 )
 
-# Examples from reference/sciencemode.md, "ScienceMode 1" (X bits sent as 0).
+# Examples from docs/reference/sciencemode.md, "ScienceMode 1" (X bits sent as 0).
 REFERENCE_INIT = ChannelListInit(
     active_mask=19, low_frequency_mask=16, low_frequency_factor=1, group_time_code=7, main_time_code=98
 )

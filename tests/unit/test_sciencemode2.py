@@ -43,7 +43,7 @@ from fesrl.stim.sciencemode2_framing import (
 
 FAST = settings(max_examples=60, deadline=None)
 
-# Examples from reference/sciencemode.md, "ScienceMode 2".
+# Examples from docs/reference/sciencemode.md, "ScienceMode 2".
 EXAMPLES = [
     (Packet(1, Watchdog()), "F0 81 5C 81 57 01 04 0F"),
     (Packet(0, Ack(Command.INIT_ACK, Result.OK)), "F0 81 7F 81 56 00 02 00 0F"),

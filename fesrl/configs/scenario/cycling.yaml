@@ -1,9 +1,10 @@
-# FES cycling: 18-muscle legs on a frictionless crank; 6 channels (rect_fem, glut_max, hamstrings; right, left).
+# FES cycling: 18-muscle legs on a crank with a trainer load; 6 channels (rect_fem, glut_max, hamstrings; right, left).
 name: cycling
 env:
-  fatigue: riener
   control_period_s: 0.05     # 20 Hz: 15 deg of crank per step at 50 RPM
   episode_s: 90.0
+  crank_load_nm_s_rad: 0.5   # viscous trainer load (about 2 N m at 40 RPM): the paper's crank is frictionless, but
+                             # unloaded no constant stimulation settles below ~250 RPM, so intensity could not set cadence
   error_scale: 2.0           # RPM of cadence error that cost one reward unit
   stimulation_change_weight: 2.0  # reward cost on mean|a[t]-a[t-1]|; 0 is the paper's reward (the env's default)
 test_trajectories: [cadence_steps]

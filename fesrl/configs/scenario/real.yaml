@@ -2,8 +2,7 @@
 # from two BNO055 IMUs. The controller is prepared on the vertical arm model fitted to the person (fesrl/real_session.py).
 # Without hardware: run `fesrl emulate stimulator=rehastim1` and paste the overrides it prints.
 name: real
-env:
-  fatigue: riener            # of the simulated model used for pre-training / PID tuning
+env:                         # the simulated model of the person (person=...) used for pre-training / PID tuning
   control_period_s: 0.02     # 50 Hz real-time loop on the monotonic clock
   episode_s: 90.0            # random pre-training episodes in simulation
   error_scale: 2.0           # deg of tracking error that cost one reward unit

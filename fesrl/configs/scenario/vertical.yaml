@@ -1,7 +1,6 @@
 # Elbow in the sagittal plane, gravity on; 1 channel on the biceps group (BIClong, BICshort, BRA).
 name: vertical
 env:
-  fatigue: riener            # riener | 3cc | none
   control_period_s: 0.1      # 10 Hz (activation time constant 0.26 s)
   episode_s: 90.0            # random training episodes (the paper's 90 s)
   error_scale: 2.0           # deg of tracking error that cost one reward unit

@@ -12,9 +12,9 @@ max_intensity: 1.0           # safety gate: normalised ceiling per channel, in (
 max_slew_per_s: 2.0          # safety gate: largest intensity change per s (null: none)
 max_session_s: 1800.0        # stimulation stops and the session ends after this long (s)
 emulator:                    # `fesrl emulate`: the emulated person behind this device (fesrl.emulate.PersonConfig)
-  strength: 1.0              # x the model's recruitable fraction (0.2)
+  strength: 1.0              # x the nominal person's reachable fraction (person.arm.reachable_fraction)
   threshold_ma: 14.0         # motor threshold at 300 us (mA)
   saturation_ma: 40.0        # full recruitment at 300 us (mA)
-  fatigue_rate: 1.0          # x Riener fatigue speed
+  fatigue_rate: 1.0          # x the nominal person's Riener fatigue speed
   channel: 1                 # device channel on the biceps
   duration_s: null           # serve this long (s), or until SIGINT/SIGTERM
