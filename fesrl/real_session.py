@@ -35,90 +35,24 @@ from typing import Any
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
-from fesrl.config import ConfigError, require_choice, require_number
+from fesrl.control.base import Controller
 from fesrl.envs.fes_env import FesEnv
-from fesrl.envs.identification import ArmFit, CalibrationSchedule, identify_arm
+from fesrl.envs.identification import ArmFit, identify_arm
 from fesrl.envs.scenarios import make_env, scenario_defaults
 from fesrl.envs.tasks import arm_task
 from fesrl.plants.hardware import AngleSample, HardwareError, HardwarePlant, first_line
+from fesrl.runner.build import build_controller, env_kwargs, new_sac, trained_controller
+from fesrl.runner.episodes import logged_episode, run_metadata
+from fesrl.runner.evaluation import evaluate, results_table
+from fesrl.runner.hardware_config import calibration_schedule, stimulator_settings
+from fesrl.runner.record import write_json_atomic
+from fesrl.runner.training import train_loop
+from fesrl.runner.tuning import tune
 from fesrl.stim.limits import StimulationLimits
 from fesrl.termination import EXIT_TERMINATED, terminate
 
 MODEL_SCENARIO = "vertical"
 """The simulated scenario a person's arm is identified as (pre-training, PID gains, test trajectories)."""
-HARDWARE_STIMULATORS = ("rehastim1", "rehastim2")
-
-
-# --- config ------------------------------------------------------------------------------------------------------
-def check_real(cfg: DictConfig) -> None:
-    """Checks of a ``scenario=real`` config, before any device is opened."""
-    if cfg.stimulator.name not in HARDWARE_STIMULATORS:
-        raise ConfigError(f"scenario=real needs stimulator=rehastim1|rehastim2, not stimulator={cfg.stimulator.name}")
-    if cfg.command == "tune":
-        raise ConfigError("scenario=real: `fesrl train scenario=real controller=pid` tunes on the fitted model")
-    require_choice(cfg, "controller.name", ("pid", "sac_gru", "sac_mlp"))
-    for key in ("stimulator.port", "scenario.sensor.upper_arm_port", "scenario.sensor.forearm_port"):
-        value = OmegaConf.select(cfg, key)
-        if not isinstance(value, str) or not value:
-            raise ConfigError(f"{key}={value!r} must be a port path or URL")
-    require_number(cfg, "scenario.sensor.reference_angle_deg", low=0.0, high=130.0)
-    require_number(cfg, "scenario.sensor.calibration_samples", low=1, integer=True)
-    require_number(cfg, "scenario.sensor.rate_hz", low=0.0, low_open=True)
-    require_number(cfg, "scenario.sensor.max_sample_age_s", low=0.0, low_open=True)
-    require_number(cfg, "scenario.sensor.timeout_s", low=0.0, low_open=True)
-    require_number(cfg, "scenario.finetune.episodes", low=0, integer=True)
-    require_number(cfg, "scenario.finetune.episode_s", low=0.0, low_open=True)
-    require_number(cfg, "scenario.identification.max_evaluations", low=1, integer=True)
-    require_number(cfg, "stimulator.max_session_s", low=0.0, low_open=True, optional=True)
-    calibration_schedule(cfg)
-    stimulator_settings(cfg)
-
-
-def check_simulated_stimulator(cfg: DictConfig) -> None:
-    """A hardware stimulator is only for ``scenario=real``."""
-    if cfg.stimulator.name != "sim":
-        raise ConfigError(f"stimulator={cfg.stimulator.name} drives a person: use it with scenario=real")
-
-
-def calibration_schedule(cfg: DictConfig) -> CalibrationSchedule:
-    c = cfg.scenario.calibration
-    try:
-        return CalibrationSchedule(tuple(float(x) for x in c.levels), float(c.hold_s), float(c.rest_s))
-    except (TypeError, ValueError) as error:
-        raise ConfigError(f"scenario.calibration: {error}") from None
-
-
-def stimulator_settings(cfg: DictConfig) -> dict[str, Any]:
-    """Keyword arguments of ``make_stimulator`` from the ``stimulator`` group, checked against the device."""
-    from fesrl.stim.current import REHASTIM1, REHASTIM2, CurrentCalibration
-
-    s = cfg.stimulator
-    channels = [int(c) for c in s.channels]
-    per_channel = {"current_min_ma": s.current_min_ma, "current_max_ma": s.current_max_ma,
-                   "pulse_width_us": s.pulse_width_us}  # fmt: skip
-    for key, values in per_channel.items():
-        if len(values) != len(channels):
-            raise ConfigError(f"stimulator.{key} has {len(values)} entries for {len(channels)} channels")
-    device = REHASTIM1 if s.name == "rehastim1" else REHASTIM2
-    calibrations = []
-    for lo, hi, width in zip(s.current_min_ma, s.current_max_ma, s.pulse_width_us, strict=True):
-        try:
-            calibration = CurrentCalibration(float(lo), float(hi), int(width))
-            calibration.check(device)
-        except ValueError as error:
-            raise ConfigError(f"stimulator: {error}") from None
-        calibrations.append(calibration)
-    try:
-        slew = None if s.max_slew_per_s is None else float(s.max_slew_per_s)
-        limits = StimulationLimits(float(s.max_intensity), slew)
-    except ValueError as error:
-        raise ConfigError(f"stimulator: {error}") from None
-    return {
-        "port": str(s.port), "channels": channels, "calibrations": calibrations,
-        "frequency_hz": float(s.frequency_hz), "timeout_s": float(s.ack_timeout_s), "limits": limits,
-        "max_session_s": None if s.max_session_s is None else float(s.max_session_s),
-    }  # fmt: skip
-
 
 # --- devices -----------------------------------------------------------------------------------------------------
 class ImuAngleSource:
@@ -245,8 +179,6 @@ def real_env(cfg: DictConfig, plant: HardwarePlant, episode_s: float | None = No
 
 def model_env_kwargs(cfg: DictConfig, fit: ArmFit | None = None) -> dict[str, Any]:
     """``make_env`` keyword arguments of the simulated model of the person (the fitted one when given)."""
-    from fesrl.experiment import env_kwargs
-
     return {**env_kwargs(cfg), **(fit.env_overrides() if fit is not None else {})}
 
 
@@ -254,7 +186,6 @@ def model_env_kwargs(cfg: DictConfig, fit: ArmFit | None = None) -> dict[str, An
 def calibrate_and_identify(cfg: DictConfig, env: FesEnv, run_dir: Path) -> ArmFit:
     """Record the open-loop staircase on the person, then fit the model to it (``identification.json``)."""
     from fesrl.control.open_loop import ScheduleController
-    from fesrl.experiment import logged_episode, run_metadata, write_json_atomic
     from fesrl.logging.mcap_log import read_episode
 
     schedule = calibration_schedule(cfg).intensities(env.dt)
@@ -288,21 +219,16 @@ def model_config(cfg: DictConfig) -> DictConfig:
 
 def prepare_pid(cfg: DictConfig, fit: ArmFit, run_dir: Path) -> dict[str, Any]:
     """Tune the PID by CMA-ES on the fitted model (``pid_gains.yaml``)."""
-    from fesrl.experiment import command_tune
-
-    return command_tune(model_config(cfg), run_dir, env_overrides=fit.env_overrides())
+    return tune(model_config(cfg), run_dir, env_overrides=fit.env_overrides())
 
 
 def pretrain_and_finetune(cfg: DictConfig, fit: ArmFit, env: FesEnv, run_dir: Path) -> dict[str, Any]:
     """SAC-GRU pre-trained on the fitted model, then fine-tuned on the person."""
     import torch
 
-    from fesrl.control.sac_gru import SACGRUAgent
-    from fesrl.experiment import sac_config, train_loop, write_json_atomic
-
     torch.set_num_threads(1)
     model = make_env(MODEL_SCENARIO, **model_env_kwargs(cfg, fit))
-    agent = SACGRUAgent(model.task, len(model.channel_names), sac_config(cfg))
+    agent = new_sac(cfg, model)
     history: dict[str, list[dict[str, float]]] = {"pretrain": [], "finetune": []}
 
     def log() -> None:
@@ -336,7 +262,6 @@ def train_on(cfg: DictConfig, plant: HardwarePlant, run_dir: Path) -> dict[str, 
 
 
 def command_train_real(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
-    from fesrl.experiment import write_json_atomic
 
     with hardware_plant(cfg, run_dir) as plant:
         metrics = train_on(cfg, plant, run_dir)
@@ -344,21 +269,15 @@ def command_train_real(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     return metrics
 
 
-def real_controller(cfg: DictConfig, env: FesEnv, run_dir: Path | None = None) -> Any:
+def real_controller(cfg: DictConfig, env: FesEnv, run_dir: Path | None = None) -> Controller:
     """The controller to evaluate: the run's own (``run_dir`` after training) or the config's."""
-    from fesrl.control.pid import PidController
-    from fesrl.experiment import build_controller, load_sac
-
     if run_dir is None:
         return build_controller(model_config(cfg), env)
-    if cfg.controller.name == "pid":
-        return PidController.load(run_dir / "pid_gains.yaml", expected_scenario=MODEL_SCENARIO)
-    return load_sac(run_dir / "checkpoints" / "latest.pt", env)
+    return trained_controller(cfg, env, run_dir, scenario=MODEL_SCENARIO)
 
 
 def eval_on(cfg: DictConfig, plant: HardwarePlant, run_dir: Path, trained_in: Path | None = None) -> dict[str, Any]:
     """The test trajectories on the person; ``trained_in``: a run directory whose controller to use."""
-    from fesrl.experiment import evaluate, results_table
 
     env = real_env(cfg, plant)
     results = evaluate(cfg, real_controller(cfg, env, trained_in), run_dir, env)
@@ -368,7 +287,6 @@ def eval_on(cfg: DictConfig, plant: HardwarePlant, run_dir: Path, trained_in: Pa
 
 
 def command_eval_real(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
-    from fesrl.experiment import write_json_atomic
 
     with hardware_plant(cfg, run_dir) as plant:
         metrics = eval_on(cfg, plant, run_dir)
@@ -378,7 +296,6 @@ def command_eval_real(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
 
 def command_run_real(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     """One session with the person: train (calibrate, identify, prepare, fine-tune), then evaluate."""
-    from fesrl.experiment import write_json_atomic
 
     started = time.perf_counter()
     with hardware_plant(cfg, run_dir) as plant:

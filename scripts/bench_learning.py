@@ -21,7 +21,8 @@ import numpy as np
 from hydra import compose, initialize_config_module
 from omegaconf import DictConfig
 
-from fesrl.experiment import build_env, execute
+from fesrl.experiment import execute
+from fesrl.runner.build import build_env
 
 TARGET_ERROR = {"vertical": 5.0, "horizontal": 5.0, "cycling": 10.0}
 SMOKE_OVERRIDES = [

@@ -23,30 +23,10 @@ import numpy as np
 import torch
 
 from fesrl.control.action_pattern import ActionMask
+from fesrl.control.episode import Episode
 from fesrl.control.sac import SACBatch
 from fesrl.control.state_rep import ObservationScaler
 from fesrl.envs.tasks import TaskSpec, reward_terms
-
-
-class Episode(NamedTuple):
-    """One stored episode in physical units, as the agent saw it.
-
-    Attributes:
-        obs: observations ``s[0..T]``, ``[measured..., target]``, float32 ``(T + 1, obs_dim)``.
-        actions: applied normalised intensities ``a[0..T-1]`` in [0, 1], float32 ``(T, channels)``.
-        rewards: env rewards ``r[0..T-1]``, float32 ``(T,)``.
-        terminated: True where a step ended in a terminal state, bool ``(T,)``.
-    """
-
-    obs: np.ndarray
-    actions: np.ndarray
-    rewards: np.ndarray
-    terminated: np.ndarray
-
-    @property
-    def num_steps(self) -> int:
-        """Number of steps ``T``."""
-        return len(self.actions)
 
 
 class EpisodeReplay:

@@ -21,17 +21,13 @@ periodic entries (crank angle, deg) become ``(sin, cos)``.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
 from torch import nn
 
+from fesrl.control.episode import Episode
 from fesrl.envs.tasks import TaskSpec
-
-if TYPE_CHECKING:
-    from fesrl.control.replay import Episode
-
 
 ERROR_FEATURE_SCALES = 4.0
 """Reward error scales at which the error feature reaches tanh(1) = 0.76 (8 RPM or deg at the default 2); ours."""

@@ -169,4 +169,6 @@ class FesEnv(gym.Env):
             "fitness": measurement.fitness,
             "muscle_force_n": measurement.muscle_force_n,
             "reward_terms": {k: float(v) for k, v in terms.items() if k != "total"} if terms else {},
+            "current_ma": measurement.current_ma,  # hardware: the current each channel delivered (mA)
+            "sensor_raw": measurement.sensor_raw,  # hardware: the raw readings behind the measurement
         }

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
@@ -20,6 +20,10 @@ class Measurement:
             driven, before fatigue), shape ``(muscles,)``; NaN where unknown (hardware).
         fitness: per-muscle fitness in [0, 1] (fraction of active force still available); NaN where unknown.
         muscle_force_n: per-muscle tension in N (active + passive), NaN where unknown.
+        current_ma: hardware only: the current each channel delivered during the period (mA), ``(channels,)``;
+            ``None`` in simulation.
+        sensor_raw: hardware only: the raw sensor readings behind ``values`` (e.g. IMU quaternion components), by
+            name; empty in simulation.
     """
 
     time_s: float
@@ -27,6 +31,8 @@ class Measurement:
     activation: np.ndarray
     fitness: np.ndarray
     muscle_force_n: np.ndarray
+    current_ma: np.ndarray | None = None
+    sensor_raw: dict[str, float] = field(default_factory=dict)
 
 
 class Plant(Protocol):

@@ -215,6 +215,8 @@ class HardwarePlant:
             activation=unknown,
             fitness=unknown.copy(),
             muscle_force_n=unknown.copy(),
+            current_ma=self.current_ma.copy(),
+            sensor_raw=dict(self.sample.raw),
         )
 
     def timing(self) -> JitterStats:

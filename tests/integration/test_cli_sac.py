@@ -121,7 +121,7 @@ def test_scenario_agent_block_sets_the_defaults_and_the_command_line_wins(
 ) -> None:
     from hydra import compose, initialize_config_module
 
-    from fesrl.experiment import sac_config
+    from fesrl.runner.build import sac_config
 
     with initialize_config_module(config_module="fesrl.configs", version_base="1.3"):
         config = sac_config(compose("config", overrides))

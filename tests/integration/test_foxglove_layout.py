@@ -28,7 +28,8 @@ def log_episode(scenario: str, path: Path) -> Path:
     from hydra import compose, initialize_config_module
 
     from fesrl.control.pid import PidController
-    from fesrl.experiment import build_env, logged_episode, run_metadata
+    from fesrl.runner.build import build_env
+    from fesrl.runner.episodes import logged_episode, run_metadata
 
     with initialize_config_module(config_module="fesrl.configs", version_base="1.3"):
         cfg = compose("config", [f"scenario={scenario}", "controller=pid", "command=eval"])

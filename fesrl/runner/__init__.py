@@ -1,0 +1,13 @@
+"""The runner: what every command, simulated or on a person, is made of.
+
+- ``build``: the env and the controller a composed config describes.
+- ``episodes``: one episode with every step logged to MCAP.
+- ``evaluation``: the test trajectories, their metrics, figures and the results table.
+- ``training``: the SAC training loop and its log.
+- ``tuning``: CMA-ES over the PID gains, with the best gains' episodes logged.
+- ``record``: ``metrics.json``, written and read in one place.
+- ``checks``: every check that runs before anything is written.
+
+The commands on top (``fesrl.experiment`` for the simulated scenarios, ``fesrl.real_session`` for ``scenario=real``)
+import from here; nothing here imports them.
+"""

@@ -1,0 +1,108 @@
+"""The env and the controller a composed config describes; a bad value becomes a ``ConfigError``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from omegaconf import DictConfig, OmegaConf
+
+from fesrl.config import ConfigError, require_file
+from fesrl.control.base import Controller
+from fesrl.control.pid import PidConfig, PidController, PidFileError, PidGains
+from fesrl.envs.fes_env import FesEnv
+from fesrl.envs.scenarios import make_env
+
+SAC_CONTROLLERS = ("sac_gru", "sac_mlp")
+
+
+def env_kwargs(cfg: DictConfig) -> dict[str, Any]:
+    """Keyword arguments of ``make_env`` from the scenario, person and stimulator groups."""
+    env = OmegaConf.to_container(cfg.scenario.env, resolve=True)
+    assert isinstance(env, dict)
+    env["person"] = OmegaConf.to_container(cfg.person, resolve=True)
+    env["max_intensity"] = float(cfg.stimulator.max_intensity)
+    env["max_slew_per_s"] = cfg.stimulator.max_slew_per_s
+    return env
+
+
+def build_env(cfg: DictConfig) -> FesEnv:
+    """The scenario's env; bad physiology values become a ``ConfigError``."""
+    try:
+        return make_env(cfg.scenario.name, **env_kwargs(cfg))
+    except (ValueError, TypeError) as error:
+        raise ConfigError(f"scenario {cfg.scenario.name}: {error}") from None
+
+
+def pid_config(cfg: DictConfig) -> PidConfig:
+    """Fixed PID settings: the scenario's defaults, with ``controller.derivative_filter_s`` if set."""
+    filter_s = cfg.controller.derivative_filter_s
+    if filter_s is None:
+        return PidConfig.for_scenario(cfg.scenario.name)
+    return PidConfig.for_scenario(cfg.scenario.name, derivative_filter_s=float(filter_s))
+
+
+def build_pid(cfg: DictConfig, gains: PidGains | None = None) -> PidController:
+    """The PID of ``cfg``: ``gains`` if given, else ``controller.gains`` (a file), else the shipped defaults."""
+    scenario = cfg.scenario.name
+    if gains is None:
+        path = require_file(cfg, "controller.gains")
+        if path is not None:
+            try:
+                return PidController.load(path, expected_scenario=scenario)
+            except PidFileError as error:
+                raise ConfigError(f"controller.gains={path}: {error}") from None
+        shipped = cfg.controller.default_gains[scenario]
+        gains = PidGains(float(shipped.kp), float(shipped.ki), float(shipped.kd))
+    return PidController(scenario, gains, dt_s=float(cfg.scenario.env.control_period_s), config=pid_config(cfg))
+
+
+def sac_config(cfg: DictConfig) -> Any:
+    """``SACGRUConfig`` from ``controller.agent`` and the run's seed; bad values become a ``ConfigError``."""
+    from fesrl.control.sac_gru import SACGRUConfig
+
+    agent = OmegaConf.to_container(cfg.controller.agent, resolve=True)
+    assert isinstance(agent, dict)
+    agent["hidden_sizes"] = tuple(agent["hidden_sizes"])
+    try:
+        return SACGRUConfig(**agent, seed=int(cfg.seed))
+    except (TypeError, ValueError) as error:
+        raise ConfigError(f"controller.agent: {error}") from None
+
+
+def new_sac(cfg: DictConfig, env: FesEnv) -> Any:
+    """An untrained SAC agent for ``env``'s task and channels."""
+    from fesrl.control.sac_gru import SACGRUAgent
+
+    return SACGRUAgent(env.task, len(env.channel_names), sac_config(cfg))
+
+
+def load_sac(path: Path, env: FesEnv) -> Any:
+    """A trained agent from a checkpoint, checked against the env's task and channel count."""
+    from fesrl.control.sac_gru import CheckpointError, SACGRUAgent
+
+    try:
+        return SACGRUAgent.load(path, expected_task=env.task, expected_channels=len(env.channel_names))
+    except CheckpointError as error:
+        raise ConfigError(f"controller.checkpoint={path}: {str(error).splitlines()[0]}") from None
+
+
+def build_controller(cfg: DictConfig, env: FesEnv) -> Controller:
+    """The evaluation controller named by ``controller.name``."""
+    if cfg.controller.name == "pid":
+        return build_pid(cfg)
+    if cfg.controller.name in SAC_CONTROLLERS:
+        path = require_file(cfg, "controller.checkpoint", optional=False)
+        assert path is not None
+        return load_sac(path, env)
+    raise ConfigError(f"controller={cfg.controller.name!r} is unknown; choose pid, sac_gru or sac_mlp")
+
+
+def trained_controller(cfg: DictConfig, env: FesEnv, run_dir: Path, scenario: str | None = None) -> Controller:
+    """The controller a ``train`` in ``run_dir`` prepared: its ``pid_gains.yaml`` or ``checkpoints/latest.pt``.
+
+    ``scenario``: the scenario the PID was tuned for (default: the config's).
+    """
+    if cfg.controller.name == "pid":
+        return PidController.load(run_dir / "pid_gains.yaml", expected_scenario=scenario or cfg.scenario.name)
+    return load_sac(run_dir / "checkpoints" / "latest.pt", env)

@@ -1,0 +1,51 @@
+"""Every check of a composed config that can run before anything is written."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import yaml
+from omegaconf import DictConfig, OmegaConf
+
+from fesrl.config import ConfigError, check_common, check_pid, check_sac, require_file
+from fesrl.runner.build import SAC_CONTROLLERS, sac_config
+from fesrl.runner.evaluation import evaluation_trajectories
+from fesrl.runner.hardware_config import check_real, check_simulated_stimulator
+
+RESUME_MUST_MATCH = ("seed", "scenario.name", "controller.name")
+"""Settings a resumed run must share with the run it continues (the seed fixes the training trajectories)."""
+
+
+def check(cfg: DictConfig) -> None:
+    """Every check that can run before anything is written."""
+    check_common(cfg)
+    if cfg.resume is not None:
+        check_resume(cfg, Path(str(cfg.resume)))
+    if cfg.scenario.name == "real":
+        check_real(cfg)
+    else:
+        check_simulated_stimulator(cfg)
+    if cfg.controller.name == "pid":
+        check_pid(cfg)
+    elif cfg.controller.name in SAC_CONTROLLERS:
+        check_sac(cfg)
+        sac_config(cfg)
+        if cfg.command == "eval":
+            require_file(cfg, "controller.checkpoint", optional=False)
+    evaluation_trajectories(cfg)
+
+
+def check_resume(cfg: DictConfig, resumed: Path) -> None:
+    """``resume=<run dir>``: a SAC run with a checkpoint, continued by ``train`` or ``run`` with the same seed."""
+    if cfg.command not in ("train", "run"):
+        raise ConfigError(f"resume={resumed}: only `fesrl train` and `fesrl run` continue a run, not {cfg.command}")
+    if not (resumed / "checkpoints" / "latest.pt").is_file():
+        raise ConfigError(f"resume={resumed}: no checkpoints/latest.pt in that run directory")
+    try:
+        previous = OmegaConf.load(resumed / "config.yaml")
+    except (OSError, ValueError, yaml.YAMLError):
+        return  # no readable config: the checkpoint's own checks (task, channels) still apply
+    for key in RESUME_MUST_MATCH:
+        before, now = OmegaConf.select(previous, key), OmegaConf.select(cfg, key)
+        if before is not None and before != now:
+            raise ConfigError(f"resume={resumed} ran with {key}={before}, this command has {key}={now}")

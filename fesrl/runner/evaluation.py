@@ -1,0 +1,121 @@
+"""Evaluation: a controller on the test trajectories, with metrics, MCAP logs, figures and the results table."""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+from omegaconf import DictConfig
+
+from fesrl.config import ConfigError, require_file, trajectory_from_csv
+from fesrl.control.base import Controller
+from fesrl.envs.fes_env import FesEnv
+from fesrl.eval.metrics import episode_metrics
+from fesrl.eval.plots import tracking_figure
+from fesrl.runner.build import build_env
+from fesrl.runner.episodes import channel_fitness_percent, logged_episode, run_metadata
+
+
+def evaluation_trajectories(cfg: DictConfig) -> dict[str, Any]:
+    """``{name: trajectory option}``: the scenario's test trajectories, or the user's CSV (``task.trajectory``)."""
+    path = require_file(cfg, "task.trajectory")
+    if path is not None:
+        return {path.stem: trajectory_from_csv(path)}
+    return {name: name for name in cfg.scenario.test_trajectories}
+
+
+def evaluate(
+    cfg: DictConfig, controller: Controller, run_dir: Path, env: FesEnv | None = None, label: str | None = None
+) -> dict[str, Any]:
+    """Run the evaluation trajectories; returns ``{trajectory: metrics}`` and writes MCAPs and figures.
+
+    ``label`` names the controller in logs and figures (default: the config's controller). The metrics are
+    ``fesrl.eval.metrics.episode_metrics``'s, with ``duration_s``, ``wall_s`` and ``unit``.
+    """
+    env = env or build_env(cfg)
+    label = label or str(cfg.controller.name)
+    results: dict[str, Any] = {}
+    for name, trajectory in evaluation_trajectories(cfg).items():
+        results[name] = evaluate_trajectory(cfg, controller, run_dir, env, label, name, trajectory)
+    return results
+
+
+def evaluate_trajectory(
+    cfg: DictConfig, controller: Controller, run_dir: Path, env: FesEnv, label: str, name: str, trajectory: Any
+) -> dict[str, Any]:
+    """One test trajectory: its MCAP log, metrics, figure, and a line on stdout."""
+    groups = json.dumps(dict(zip(env.channel_names, env.plant.channel_muscles, strict=True)))
+    tracked = env.plant.measurement_names[env.task.tracked_index]
+    path = run_dir / "episodes" / f"eval_{name}.mcap"
+    started = time.perf_counter()
+    metadata = run_metadata(cfg, label, phase="eval", trajectory=name, tracked=tracked, channel_muscles=groups)
+    try:
+        options = {"trajectory": trajectory}
+        episode = logged_episode(env, controller, path, metadata, seed=int(cfg.seed), options=options)
+    except ValueError as error:  # a user trajectory outside the scenario's range, for instance
+        raise ConfigError(f"task.trajectory: {error}") from None
+    force_percent = channel_fitness_percent(env, path)
+    metrics = episode_metrics(
+        episode.measured, episode.target, episode.stimulation, time_s=episode.time_s, dt_s=env.dt,
+        force_percent=force_percent, channel_names=env.channel_names,
+    )  # fmt: skip
+    metrics["duration_s"] = float(episode.time_s[-1])
+    metrics["wall_s"] = time.perf_counter() - started
+    metrics["unit"] = env.task.unit
+    tracking_figure(
+        run_dir / "figures" / f"eval_{name}.png",
+        title=f"{label} on {cfg.scenario.name}/{name}: RMSE {metrics['rmse']:.2f} {env.task.unit}",
+        time_s=episode.time_s,
+        measured=episode.measured,
+        target=episode.target,
+        unit=env.task.unit,
+        stimulation=episode.stimulation,
+        channel_names=env.channel_names,
+        fitness_percent=force_percent,
+    )
+    rmse, overshoot, tv = metrics["rmse"], metrics["max_overshoot"], metrics["stimulation_total_variation"]
+    print(f"eval {label} {name}: RMSE {rmse:.2f} {env.task.unit}, overshoot {overshoot:.2f}, stim TV {tv:.2f}")
+    return metrics
+
+
+def _cell(value: Any, width: int) -> str:
+    """A right-aligned table cell: counts as integers, other numbers with 2 decimals, ``-`` for a missing one."""
+    if isinstance(value, int):
+        return f"{value:>{width}d}"
+    return f"{value:>{width}.2f}" if isinstance(value, float) else f"{'-':>{width}}"
+
+
+def results_table(
+    results: dict[str, Any], controller: str, scenario: str, baseline: dict[str, Any] | None = None
+) -> str:
+    """A plain-text table of evaluation metrics (and of the shipped PID baseline's, when given).
+
+    Columns: RMSE, MAE, maximum overshoot (all in the unit), overshoots above the count threshold, mean and max
+    settling time (s), stimulation total variation, RMS, energy (intensity^2 s), lowest final % max force of a
+    channel's muscle group; ``metrics.json`` holds every value, per channel.
+    """
+    columns = ("RMSE", "MAE", "overshoot", "n>thr", "settle s", "max s", "stim TV", "RMS", "energy", "%force")
+    lines = [f"{'scenario':<12}{'controller':<15}{'trajectory':<16}{'unit':<5}" + "".join(f"{c:>10}" for c in columns)]
+    rows = [(controller, results)] + ([("pid (shipped)", baseline)] if baseline else [])
+    for name in results:
+        for label, table in rows:
+            m = table[name]
+            force = min((m.get("final_force_percent") or {}).values(), default=None)
+            values = (m["rmse"], m.get("mae"), m["max_overshoot"], m.get("overshoot_count"),
+                      m.get("settling_time_mean_s"), m.get("settling_time_max_s"), m["stimulation_total_variation"],
+                      m.get("stimulation_rms"), m.get("stimulation_energy"), force)  # fmt: skip
+            lines.append(f"{scenario:<12}{label:<15}{name:<16}{m['unit']:<5}" + "".join(_cell(v, 10) for v in values))
+    return "\n".join(lines)
+
+
+def compare_figures(cfg: DictConfig, run_dir: Path, unit: str) -> None:
+    """``figures/compare_<trajectory>.png`` (and SVG): the run's controller and the shipped PID on shared axes."""
+    from fesrl.eval.report import comparison_from_logs
+
+    for name in evaluation_trajectories(cfg):
+        logs = [(str(cfg.controller.name), run_dir / "episodes" / f"eval_{name}.mcap", ""),
+                ("pid (shipped)", run_dir / "baseline_pid" / "episodes" / f"eval_{name}.mcap", "")]  # fmt: skip
+        comparison_from_logs(run_dir / "figures" / f"compare_{name}.png", logs, title=f"{cfg.scenario.name} / {name}",
+                             unit=unit, scenario=str(cfg.scenario.name))  # fmt: skip

@@ -1,0 +1,84 @@
+"""``scenario=real`` settings read from the config: the stimulator's, the calibration staircase, their checks."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from omegaconf import DictConfig, OmegaConf
+
+from fesrl.config import ConfigError, require_choice, require_number
+from fesrl.envs.identification import CalibrationSchedule
+from fesrl.stim.limits import StimulationLimits
+
+HARDWARE_STIMULATORS = ("rehastim1", "rehastim2")
+
+
+def check_real(cfg: DictConfig) -> None:
+    """Checks of a ``scenario=real`` config, before any device is opened."""
+    if cfg.stimulator.name not in HARDWARE_STIMULATORS:
+        raise ConfigError(f"scenario=real needs stimulator=rehastim1|rehastim2, not stimulator={cfg.stimulator.name}")
+    if cfg.command == "tune":
+        raise ConfigError("scenario=real: `fesrl train scenario=real controller=pid` tunes on the fitted model")
+    require_choice(cfg, "controller.name", ("pid", "sac_gru", "sac_mlp"))
+    for key in ("stimulator.port", "scenario.sensor.upper_arm_port", "scenario.sensor.forearm_port"):
+        value = OmegaConf.select(cfg, key)
+        if not isinstance(value, str) or not value:
+            raise ConfigError(f"{key}={value!r} must be a port path or URL")
+    require_number(cfg, "scenario.sensor.reference_angle_deg", low=0.0, high=130.0)
+    require_number(cfg, "scenario.sensor.calibration_samples", low=1, integer=True)
+    require_number(cfg, "scenario.sensor.rate_hz", low=0.0, low_open=True)
+    require_number(cfg, "scenario.sensor.max_sample_age_s", low=0.0, low_open=True)
+    require_number(cfg, "scenario.sensor.timeout_s", low=0.0, low_open=True)
+    require_number(cfg, "scenario.finetune.episodes", low=0, integer=True)
+    require_number(cfg, "scenario.finetune.episode_s", low=0.0, low_open=True)
+    require_number(cfg, "scenario.identification.max_evaluations", low=1, integer=True)
+    require_number(cfg, "stimulator.max_session_s", low=0.0, low_open=True, optional=True)
+    calibration_schedule(cfg)
+    stimulator_settings(cfg)
+
+
+def check_simulated_stimulator(cfg: DictConfig) -> None:
+    """A hardware stimulator is only for ``scenario=real``."""
+    if cfg.stimulator.name != "sim":
+        raise ConfigError(f"stimulator={cfg.stimulator.name} drives a person: use it with scenario=real")
+
+
+def calibration_schedule(cfg: DictConfig) -> CalibrationSchedule:
+    """The open-loop staircase recorded for identification (``scenario.calibration``)."""
+    c = cfg.scenario.calibration
+    try:
+        return CalibrationSchedule(tuple(float(x) for x in c.levels), float(c.hold_s), float(c.rest_s))
+    except (TypeError, ValueError) as error:
+        raise ConfigError(f"scenario.calibration: {error}") from None
+
+
+def stimulator_settings(cfg: DictConfig) -> dict[str, Any]:
+    """Keyword arguments of ``make_stimulator`` from the ``stimulator`` group, checked against the device."""
+    from fesrl.stim.current import REHASTIM1, REHASTIM2, CurrentCalibration
+
+    s = cfg.stimulator
+    channels = [int(c) for c in s.channels]
+    per_channel = {"current_min_ma": s.current_min_ma, "current_max_ma": s.current_max_ma,
+                   "pulse_width_us": s.pulse_width_us}  # fmt: skip
+    for key, values in per_channel.items():
+        if len(values) != len(channels):
+            raise ConfigError(f"stimulator.{key} has {len(values)} entries for {len(channels)} channels")
+    device = REHASTIM1 if s.name == "rehastim1" else REHASTIM2
+    calibrations = []
+    for lo, hi, width in zip(s.current_min_ma, s.current_max_ma, s.pulse_width_us, strict=True):
+        try:
+            calibration = CurrentCalibration(float(lo), float(hi), int(width))
+            calibration.check(device)
+        except ValueError as error:
+            raise ConfigError(f"stimulator: {error}") from None
+        calibrations.append(calibration)
+    try:
+        slew = None if s.max_slew_per_s is None else float(s.max_slew_per_s)
+        limits = StimulationLimits(float(s.max_intensity), slew)
+    except ValueError as error:
+        raise ConfigError(f"stimulator: {error}") from None
+    return {
+        "port": str(s.port), "channels": channels, "calibrations": calibrations,
+        "frequency_hz": float(s.frequency_hz), "timeout_s": float(s.ack_timeout_s), "limits": limits,
+        "max_session_s": None if s.max_session_s is None else float(s.max_session_s),
+    }  # fmt: skip

@@ -1,0 +1,83 @@
+"""The SAC training loop: episodes logged to MCAP, learning phases, checkpoints and the training log."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from omegaconf import DictConfig
+from tqdm import tqdm
+
+from fesrl.envs.fes_env import FesEnv
+from fesrl.runner.episodes import logged_episode, run_metadata
+from fesrl.runner.record import write_json_atomic
+from fesrl.termination import deferred
+
+
+def train_episode_seed(seed: int, episode: int) -> int:
+    """Seed of training episode ``episode``: a resumed run draws the same trajectories as an uninterrupted one."""
+    return seed * 1_000_003 + episode
+
+
+def train_loop(
+    cfg: DictConfig,
+    env: FesEnv,
+    agent: Any,
+    run_dir: Path,
+    episodes: int,
+    history: list[dict[str, float]],
+    *,
+    phase: str = "train",
+    on_checkpoint: Callable[[], None] | None = None,
+    after_episode: Callable[[], None] | None = None,
+) -> None:
+    """Train ``agent`` on ``env`` until it has done ``episodes`` episodes, appending rows to ``history``.
+
+    Each episode is logged to ``episodes/<phase>_<n>.mcap``; ``after_episode()`` runs before its learning phase
+    (hardware: stop stimulating while the agent learns). Every ``controller.train.checkpoint_every`` episodes (and at
+    the end) ``checkpoints/latest.pt`` and the training log are written, or ``on_checkpoint()`` is called instead.
+    """
+    every = int(cfg.controller.train.checkpoint_every)
+    bar = tqdm(range(agent.episodes_done, episodes), desc=phase, disable=not cfg.progress, leave=False)
+    for episode in bar:
+        episode_start = time.perf_counter()
+        result = logged_episode(
+            env, agent, run_dir / "episodes" / f"{phase}_{episode:04d}.mcap",
+            run_metadata(cfg, phase=phase, episode=str(episode)),
+            seed=train_episode_seed(int(cfg.seed), episode), explore=True,
+        )  # fmt: skip
+        if after_episode is not None:
+            after_episode()
+        losses = agent.learn()
+        row = {"episode": episode, "mean_abs_error": float(np.mean(np.abs(result.measured - result.target))),
+               "return": result.episode_return, "wall_s": time.perf_counter() - episode_start, **losses}  # fmt: skip
+        history.append(row)
+        tqdm.write(f"{phase} episode {episode}: mean |error| {row['mean_abs_error']:.2f} {env.task.unit}, "
+                   f"return {row['return']:.1f}, {row['wall_s']:.1f} s")  # fmt: skip
+        if (episode + 1) % every == 0 or episode + 1 == episodes:
+            with deferred():  # SIGINT/SIGTERM wait until the checkpoint and the training log agree
+                agent.save(run_dir / "checkpoints" / "latest.pt")
+                if on_checkpoint is None:
+                    write_training_log(run_dir, cfg, history)
+                else:
+                    on_checkpoint()
+
+
+def write_training_log(run_dir: Path, cfg: DictConfig, history: list[dict[str, float]]) -> dict[str, Any]:
+    """Training curves to ``metrics.json``, ``training.csv`` and ``figures/training.png``."""
+    from fesrl.eval.plots import training_figure
+
+    metrics = {"command": "train", "scenario": cfg.scenario.name, "controller": cfg.controller.name,
+               "seed": int(cfg.seed), "train": {"history": history}}  # fmt: skip
+    write_json_atomic(run_dir / "metrics.json", metrics)
+    if history:
+        keys = sorted({k for row in history for k in row})
+        lines = [",".join(keys)] + [",".join(str(row.get(k, "")) for k in keys) for row in history]
+        (run_dir / "training.csv").write_text("\n".join(lines) + "\n")
+        training_figure(
+            run_dir / "figures" / "training.png", history, unit="deg" if cfg.scenario.name != "cycling" else "RPM"
+        )
+    return metrics

@@ -1,0 +1,64 @@
+"""CMA-ES over the PID gains (``fesrl.control.tuning``), the tuned gains saved and their episodes logged."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from omegaconf import DictConfig
+
+from fesrl.control.pid import PidGains
+from fesrl.envs.scenarios import make_env
+from fesrl.runner.build import build_pid, env_kwargs, pid_config
+from fesrl.runner.episodes import logged_episode, run_metadata
+from fesrl.runner.record import write_json_atomic
+
+
+def tune(cfg: DictConfig, run_dir: Path, env_overrides: dict[str, Any] | None = None) -> dict[str, Any]:
+    """CMA-ES over the PID gains; writes ``pid_gains.yaml`` and ``metrics.json``.
+
+    ``env_overrides`` are ``make_env`` keyword arguments on top of the config's (an identified person's arm).
+    """
+    from fesrl.control.tuning import training_episode_options, tune_pid
+
+    tune = cfg.controller.tune
+    start = tune.start_gains  # null: tuning.START_GAINS, independent of the shipped gains (reproducible)
+    kwargs = {**env_kwargs(cfg), **(env_overrides or {})}
+    kwargs.pop("episode_s", None)
+    result = tune_pid(
+        cfg.scenario.name,
+        env_kwargs=kwargs,
+        budget_evaluations=int(tune.evaluations),
+        episodes_per_eval=int(tune.episodes_per_evaluation),
+        episode_s=float(tune.episode_s),
+        workers=int(tune.workers),
+        seed=int(cfg.seed),
+        progress=bool(cfg.progress),
+        initial_gains=None if start is None else PidGains(float(start.kp), float(start.ki), float(start.kd)),
+        sigma0=float(tune.sigma0),
+        log10_bounds=((float(tune.log10_gain_bounds.low),) * 3, (float(tune.log10_gain_bounds.high),) * 3),
+        config=pid_config(cfg),
+        output_dir=str(run_dir),
+    )
+    controller = build_pid(cfg, result.gains)
+    controller.save(run_dir / "pid_gains.yaml")
+    # Log the training episodes that define the tuned gains' fitness, replayed with those gains (the thousands of
+    # candidate episodes in the worker processes are not logged).
+    tune_env = make_env(cfg.scenario.name, **kwargs, episode_s=float(tune.episode_s))
+    for i, (seed, rested) in enumerate(zip(result.episode_seeds, result.episode_rested, strict=True)):
+        logged_episode(
+            tune_env, controller, run_dir / "episodes" / f"tune_best_{i}.mcap",
+            run_metadata(cfg, phase="tune", episode=str(i), rested=str(rested)),
+            seed=seed, options=training_episode_options(tune_env, seed, rested),
+        )  # fmt: skip
+    metrics = {
+        "command": "tune", "scenario": cfg.scenario.name, "controller": "pid", "seed": int(cfg.seed),
+        "tune": {"gains": {"kp": result.gains.kp, "ki": result.gains.ki, "kd": result.gains.kd},
+                 "best_rmse": result.best_rmse, "initial_rmse": result.initial_rmse, "wall_s": result.wall_s,
+                 "evaluations": result.evaluations, "history": result.history},
+    }  # fmt: skip
+    write_json_atomic(run_dir / "metrics.json", metrics)
+    gains = result.gains
+    print(f"tuned gains kp={gains.kp:.4g} ki={gains.ki:.4g} kd={gains.kd:.4g}: mean RMSE {result.best_rmse:.2f} "
+          f"(from {result.initial_rmse:.2f}) in {result.wall_s:.0f} s -> {run_dir / 'pid_gains.yaml'}")  # fmt: skip
+    return metrics
