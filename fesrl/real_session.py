@@ -29,6 +29,7 @@ import threading
 import time
 import tty
 from collections.abc import Iterator
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -40,12 +41,12 @@ from fesrl.envs.fes_env import FesEnv
 from fesrl.envs.identification import ArmFit, identify_arm
 from fesrl.envs.scenarios import make_env, scenario_defaults
 from fesrl.envs.tasks import arm_task
+from fesrl.logging.run_record import RunRecord, TrainingLog, write_json_atomic, write_record
 from fesrl.plants.hardware import AngleSample, HardwareError, HardwarePlant, first_line
 from fesrl.runner.build import build_controller, env_kwargs, new_sac, trained_controller
 from fesrl.runner.episodes import logged_episode, run_metadata
 from fesrl.runner.evaluation import evaluate, results_table
 from fesrl.runner.hardware_config import calibration_schedule, stimulator_settings
-from fesrl.runner.record import write_json_atomic
 from fesrl.runner.training import train_loop
 from fesrl.runner.tuning import tune
 from fesrl.stim.limits import StimulationLimits
@@ -217,12 +218,12 @@ def model_config(cfg: DictConfig) -> DictConfig:
     return model
 
 
-def prepare_pid(cfg: DictConfig, fit: ArmFit, run_dir: Path) -> dict[str, Any]:
+def prepare_pid(cfg: DictConfig, fit: ArmFit, run_dir: Path) -> RunRecord:
     """Tune the PID by CMA-ES on the fitted model (``pid_gains.yaml``)."""
     return tune(model_config(cfg), run_dir, env_overrides=fit.env_overrides())
 
 
-def pretrain_and_finetune(cfg: DictConfig, fit: ArmFit, env: FesEnv, run_dir: Path) -> dict[str, Any]:
+def pretrain_and_finetune(cfg: DictConfig, fit: ArmFit, env: FesEnv, run_dir: Path) -> RunRecord:
     """SAC-GRU pre-trained on the fitted model, then fine-tuned on the person."""
     import torch
 
@@ -231,9 +232,13 @@ def pretrain_and_finetune(cfg: DictConfig, fit: ArmFit, env: FesEnv, run_dir: Pa
     agent = new_sac(cfg, model)
     history: dict[str, list[dict[str, float]]] = {"pretrain": [], "finetune": []}
 
+    def record() -> RunRecord:
+        phases = {phase: len(rows) for phase, rows in history.items()}
+        log = TrainingLog([row for rows in history.values() for row in rows], phases)
+        return RunRecord("train", "real", cfg.controller.name, int(cfg.seed), train=log)
+
     def log() -> None:
-        write_json_atomic(run_dir / "metrics.json", {"command": "train", "scenario": "real",
-                          "controller": cfg.controller.name, "seed": int(cfg.seed), "train": history})  # fmt: skip
+        write_record(run_dir, record())
 
     pretrain_episodes = int(cfg.controller.train.episodes)
     train_loop(cfg, model, agent, run_dir, pretrain_episodes, history["pretrain"], phase="pretrain", on_checkpoint=log)
@@ -244,11 +249,10 @@ def pretrain_and_finetune(cfg: DictConfig, fit: ArmFit, env: FesEnv, run_dir: Pa
     train_loop(cfg, env, agent, run_dir, pretrain_episodes + finetune_episodes, history["finetune"],
                phase="finetune", on_checkpoint=log, after_episode=env.plant.stop)  # fmt: skip
     log()
-    return {"command": "train", "scenario": "real", "controller": cfg.controller.name, "seed": int(cfg.seed),
-            "train": history}  # fmt: skip
+    return record()
 
 
-def train_on(cfg: DictConfig, plant: HardwarePlant, run_dir: Path) -> dict[str, Any]:
+def train_on(cfg: DictConfig, plant: HardwarePlant, run_dir: Path) -> RunRecord:
     """Calibrate, identify, prepare the controller on the fitted model, fine-tune SAC-GRU on the person."""
     env = real_env(cfg, plant, episode_s=float(cfg.scenario.finetune.episode_s))
     fit = calibrate_and_identify(cfg, env, run_dir)
@@ -258,15 +262,15 @@ def train_on(cfg: DictConfig, plant: HardwarePlant, run_dir: Path) -> dict[str, 
     else:
         metrics = pretrain_and_finetune(cfg, fit, env, run_dir)
     plant.stop()
-    return {**metrics, "scenario": "real", "identification": fit.as_dict(), "timing": plant.timing().as_dict()}
+    return replace(metrics, scenario="real", identification=fit.as_dict(), timing=plant.timing().as_dict())
 
 
-def command_train_real(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
-
+def command_train_real(cfg: DictConfig, run_dir: Path) -> RunRecord:
+    """Calibrate, identify, prepare the controller and (SAC) fine-tune it on the person."""
     with hardware_plant(cfg, run_dir) as plant:
-        metrics = train_on(cfg, plant, run_dir)
-    write_json_atomic(run_dir / "metrics.json", metrics)
-    return metrics
+        record = train_on(cfg, plant, run_dir)
+    write_record(run_dir, record)
+    return record
 
 
 def real_controller(cfg: DictConfig, env: FesEnv, run_dir: Path | None = None) -> Controller:
@@ -276,36 +280,33 @@ def real_controller(cfg: DictConfig, env: FesEnv, run_dir: Path | None = None) -
     return trained_controller(cfg, env, run_dir, scenario=MODEL_SCENARIO)
 
 
-def eval_on(cfg: DictConfig, plant: HardwarePlant, run_dir: Path, trained_in: Path | None = None) -> dict[str, Any]:
+def eval_on(cfg: DictConfig, plant: HardwarePlant, run_dir: Path, trained_in: Path | None = None) -> RunRecord:
     """The test trajectories on the person; ``trained_in``: a run directory whose controller to use."""
-
     env = real_env(cfg, plant)
     results = evaluate(cfg, real_controller(cfg, env, trained_in), run_dir, env)
     print(results_table(results, cfg.controller.name, "real"))
-    return {"command": "eval", "scenario": "real", "controller": cfg.controller.name, "seed": int(cfg.seed),
-            "eval": results, "timing": plant.timing().as_dict()}  # fmt: skip
+    return RunRecord("eval", "real", cfg.controller.name, int(cfg.seed), eval=results, timing=plant.timing().as_dict())
 
 
-def command_eval_real(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
-
+def command_eval_real(cfg: DictConfig, run_dir: Path) -> RunRecord:
+    """The test trajectories on the person with the config's controller."""
     with hardware_plant(cfg, run_dir) as plant:
-        metrics = eval_on(cfg, plant, run_dir)
-    write_json_atomic(run_dir / "metrics.json", metrics)
-    return metrics
+        record = eval_on(cfg, plant, run_dir)
+    write_record(run_dir, record)
+    return record
 
 
-def command_run_real(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
+def command_run_real(cfg: DictConfig, run_dir: Path) -> RunRecord:
     """One session with the person: train (calibrate, identify, prepare, fine-tune), then evaluate."""
-
     started = time.perf_counter()
     with hardware_plant(cfg, run_dir) as plant:
         trained = train_on(cfg, plant, run_dir)
-        write_json_atomic(run_dir / "metrics.json", trained)
+        write_record(run_dir, trained)
         evaluated = eval_on(cfg, plant, run_dir, trained_in=run_dir)
-    metrics = {**trained, "command": "run", "eval": evaluated["eval"], "eval_timing": evaluated["timing"],
-               "wall_s": time.perf_counter() - started}  # fmt: skip
-    write_json_atomic(run_dir / "metrics.json", metrics)
-    return metrics
+    record = replace(trained, command="run", eval=evaluated.eval, eval_timing=evaluated.timing,
+                     wall_s=time.perf_counter() - started)  # fmt: skip
+    write_record(run_dir, record)
+    return record
 
 
 REAL_COMMANDS = {"train": command_train_real, "eval": command_eval_real, "run": command_run_real}

@@ -22,6 +22,7 @@ from hydra import compose, initialize_config_module
 from omegaconf import DictConfig
 
 from fesrl.experiment import execute
+from fesrl.logging.run_record import read_record
 from fesrl.runner.build import build_env
 
 TARGET_ERROR = {"vertical": 5.0, "horizontal": 5.0, "cycling": 10.0}
@@ -64,8 +65,9 @@ def bench(scenario: str, seed: int, overrides: list[str], runs_dir: Path, window
         cfg = compose("config", [f"scenario={scenario}", f"seed={seed}", "controller=sac_gru", "command=train",
                                  "progress=false", *overrides])  # fmt: skip
     started = time.perf_counter()
-    metrics = execute(cfg, run_dir)
-    return summarise(metrics["train"]["history"], scenario, time.perf_counter() - started, window, run_dir, cfg)
+    record = execute(cfg, run_dir)
+    assert record.train is not None
+    return summarise(record.train.history, scenario, time.perf_counter() - started, window, run_dir, cfg)
 
 
 def summarise(
@@ -96,15 +98,15 @@ def from_runs(roots: list[Path], window: int) -> dict[str, dict[str, dict[str, f
 
     results: dict[str, dict[str, dict[str, float | None]]] = {}
     for path in sorted(p for root in roots for p in root.rglob("metrics.json")):
-        metrics = json.loads(path.read_text())
-        train = metrics.get("train", {})
-        if metrics.get("controller") not in ("sac_gru", "sac_mlp") or "history" not in train:
+        record = read_record(path.parent)
+        train = record.train
+        if record.controller not in ("sac_gru", "sac_mlp") or train is None:
             continue
         cfg = OmegaConf.load(path.parent / "config.yaml")
         assert isinstance(cfg, DictConfig)
-        wall = train.get("wall_s") or sum(row["wall_s"] for row in train["history"])
-        row = summarise(train["history"], metrics["scenario"], wall, window, path.parent, cfg)
-        results.setdefault(metrics["scenario"], {})[str(metrics["seed"])] = {**row, "run_dir": str(path.parent)}
+        wall = train.wall_s or sum(row["wall_s"] for row in train.history)
+        row = summarise(train.history, record.scenario, wall, window, path.parent, cfg)
+        results.setdefault(record.scenario, {})[str(record.seed)] = {**row, "run_dir": str(path.parent)}
     return results
 
 

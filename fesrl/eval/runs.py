@@ -11,7 +11,6 @@ for gains tuned by CMA-ES (``fesrl run controller=pid``, or ``eval`` with ``cont
 
 from __future__ import annotations
 
-import json
 import math
 import re
 from collections.abc import Iterable, Sequence
@@ -21,6 +20,8 @@ from typing import Any
 
 import numpy as np
 import yaml
+
+from fesrl.logging.run_record import RecordError, RunRecord, read_record
 
 PID_SHIPPED = "pid (shipped)"
 PID_TUNED = "pid (tuned)"
@@ -100,16 +101,6 @@ class RunError(Exception):
         self.curve = curve
 
 
-def _read_json(path: Path) -> dict[str, Any]:
-    try:
-        data = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
-        raise RunError(f"unreadable metrics.json ({type(error).__name__}: {error})") from None
-    if not isinstance(data, dict):
-        raise RunError("metrics.json is not a JSON object")
-    return data
-
-
 def _config(run_dir: Path) -> dict[str, Any]:
     try:
         config = yaml.safe_load((run_dir / "config.yaml").read_text())
@@ -126,19 +117,18 @@ def pid_label(command: str, config: dict[str, Any]) -> str:
 
 def read_run(run_dir: Path) -> tuple[list[Evaluation], TrainingCurve | None, float | None]:
     """The evaluations, training curve and wall time (s) of the run in ``run_dir``; raises ``RunError``."""
-    metrics = _read_json(run_dir / "metrics.json")
     try:
-        scenario, controller, seed = str(metrics["scenario"]), str(metrics["controller"]), int(metrics["seed"])
-        command = str(metrics.get("command", "?"))
-    except (KeyError, TypeError, ValueError) as error:
-        raise RunError(f"metrics.json lacks scenario/controller/seed ({error})") from None
-    curve = training_curve(metrics, scenario, controller, seed, run_dir)
-    if not isinstance(metrics.get("eval"), dict) or not metrics["eval"]:
+        record = read_record(run_dir)
+    except RecordError as error:
+        raise RunError(str(error)) from None
+    scenario, controller, seed, command = record.scenario, record.controller, record.seed, record.command
+    curve = training_curve(record, run_dir)
+    if not record.eval:
         raise RunError(f"no evaluation results (command={command}; an unfinished run, or train/tune only)", curve)
     label = pid_label(command, _config(run_dir)) if controller == "pid" else controller
-    sources = [(label, metrics["eval"], run_dir)]
-    if isinstance(metrics.get("baseline_pid"), dict):
-        sources.append((PID_SHIPPED, metrics["baseline_pid"], run_dir / "baseline_pid"))
+    sources = [(label, record.eval, run_dir)]
+    if record.baseline_pid is not None:
+        sources.append((PID_SHIPPED, record.baseline_pid, run_dir / "baseline_pid"))
     evaluations = []
     for name, table, log_dir in sources:
         for trajectory, values in table.items():
@@ -146,22 +136,18 @@ def read_run(run_dir: Path) -> tuple[list[Evaluation], TrainingCurve | None, flo
                 raise RunError(f"metrics.json: {name} on {trajectory} has no numeric rmse")
             mcap = log_dir / "episodes" / f"eval_{trajectory}.mcap"
             evaluations.append(Evaluation(scenario, str(trajectory), name, seed, values, mcap, run_dir))
-    wall = metrics.get("wall_s")
-    return evaluations, curve, float(wall) if isinstance(wall, int | float) else None
+    return evaluations, curve, record.wall_s
 
 
-def training_curve(
-    metrics: dict[str, Any], scenario: str, controller: str, seed: int, run_dir: Path
-) -> TrainingCurve | None:
-    """The RL training history in ``metrics.json`` as arrays; None for a PID run or a run that did not train."""
-    history = (metrics.get("train") or {}).get("history") if isinstance(metrics.get("train"), dict) else None
-    if not isinstance(history, list) or not history or controller == "pid":
+def training_curve(record: RunRecord, run_dir: Path) -> TrainingCurve | None:
+    """The RL training history of a run record as arrays; None for a PID run or a run that did not train."""
+    if record.train is None or not record.train.history or record.controller == "pid":
         return None
-    rows = [row for row in history if isinstance(row, dict)]
+    rows = record.train.history
     keys = dict.fromkeys(k for row in rows for k, v in row.items() if isinstance(v, int | float))
     columns = {k: np.asarray([row.get(k, math.nan) for row in rows], dtype=np.float64) for k in keys}
     errors = columns.get("mean_abs_error", np.full(len(rows), math.nan))
-    return TrainingCurve(scenario, controller, seed, errors, run_dir, columns)
+    return TrainingCurve(record.scenario, record.controller, record.seed, errors, run_dir, columns)
 
 
 def sweep_jobs(path: Path) -> Sweep:

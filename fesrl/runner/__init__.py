@@ -5,8 +5,9 @@
 - ``evaluation``: the test trajectories, their metrics, figures and the results table.
 - ``training``: the SAC training loop and its log.
 - ``tuning``: CMA-ES over the PID gains, with the best gains' episodes logged.
-- ``record``: ``metrics.json``, written and read in one place.
 - ``checks``: every check that runs before anything is written.
+
+The run record (``metrics.json``) is ``fesrl.logging.run_record``: the runner writes it, ``fesrl.eval.runs`` reads it.
 
 The commands on top (``fesrl.experiment`` for the simulated scenarios, ``fesrl.real_session`` for ``scenario=real``)
 import from here; nothing here imports them.

@@ -12,8 +12,8 @@ from omegaconf import DictConfig
 from tqdm import tqdm
 
 from fesrl.envs.fes_env import FesEnv
+from fesrl.logging.run_record import RunRecord, TrainingLog, write_record
 from fesrl.runner.episodes import logged_episode, run_metadata
-from fesrl.runner.record import write_json_atomic
 from fesrl.termination import deferred
 
 
@@ -66,13 +66,12 @@ def train_loop(
                     on_checkpoint()
 
 
-def write_training_log(run_dir: Path, cfg: DictConfig, history: list[dict[str, float]]) -> dict[str, Any]:
+def write_training_log(run_dir: Path, cfg: DictConfig, history: list[dict[str, float]]) -> RunRecord:
     """Training curves to ``metrics.json``, ``training.csv`` and ``figures/training.png``."""
     from fesrl.eval.plots import training_figure
 
-    metrics = {"command": "train", "scenario": cfg.scenario.name, "controller": cfg.controller.name,
-               "seed": int(cfg.seed), "train": {"history": history}}  # fmt: skip
-    write_json_atomic(run_dir / "metrics.json", metrics)
+    record = RunRecord("train", cfg.scenario.name, cfg.controller.name, int(cfg.seed), train=TrainingLog(history))
+    write_record(run_dir, record)
     if history:
         keys = sorted({k for row in history for k in row})
         lines = [",".join(keys)] + [",".join(str(row.get(k, "")) for k in keys) for row in history]
@@ -80,4 +79,4 @@ def write_training_log(run_dir: Path, cfg: DictConfig, history: list[dict[str, f
         training_figure(
             run_dir / "figures" / "training.png", history, unit="deg" if cfg.scenario.name != "cycling" else "RPM"
         )
-    return metrics
+    return record

@@ -9,12 +9,12 @@ from omegaconf import DictConfig
 
 from fesrl.control.pid import PidGains
 from fesrl.envs.scenarios import make_env
+from fesrl.logging.run_record import RunRecord, write_record
 from fesrl.runner.build import build_pid, env_kwargs, pid_config
 from fesrl.runner.episodes import logged_episode, run_metadata
-from fesrl.runner.record import write_json_atomic
 
 
-def tune(cfg: DictConfig, run_dir: Path, env_overrides: dict[str, Any] | None = None) -> dict[str, Any]:
+def tune(cfg: DictConfig, run_dir: Path, env_overrides: dict[str, Any] | None = None) -> RunRecord:
     """CMA-ES over the PID gains; writes ``pid_gains.yaml`` and ``metrics.json``.
 
     ``env_overrides`` are ``make_env`` keyword arguments on top of the config's (an identified person's arm).
@@ -51,14 +51,12 @@ def tune(cfg: DictConfig, run_dir: Path, env_overrides: dict[str, Any] | None = 
             run_metadata(cfg, phase="tune", episode=str(i), rested=str(rested)),
             seed=seed, options=training_episode_options(tune_env, seed, rested),
         )  # fmt: skip
-    metrics = {
-        "command": "tune", "scenario": cfg.scenario.name, "controller": "pid", "seed": int(cfg.seed),
-        "tune": {"gains": {"kp": result.gains.kp, "ki": result.gains.ki, "kd": result.gains.kd},
-                 "best_rmse": result.best_rmse, "initial_rmse": result.initial_rmse, "wall_s": result.wall_s,
-                 "evaluations": result.evaluations, "history": result.history},
-    }  # fmt: skip
-    write_json_atomic(run_dir / "metrics.json", metrics)
+    outcome = {"gains": {"kp": result.gains.kp, "ki": result.gains.ki, "kd": result.gains.kd},
+               "best_rmse": result.best_rmse, "initial_rmse": result.initial_rmse, "wall_s": result.wall_s,
+               "evaluations": result.evaluations, "history": result.history}  # fmt: skip
+    record = RunRecord("tune", cfg.scenario.name, "pid", int(cfg.seed), tune=outcome)
+    write_record(run_dir, record)
     gains = result.gains
     print(f"tuned gains kp={gains.kp:.4g} ki={gains.ki:.4g} kd={gains.kd:.4g}: mean RMSE {result.best_rmse:.2f} "
           f"(from {result.initial_rmse:.2f}) in {result.wall_s:.0f} s -> {run_dir / 'pid_gains.yaml'}")  # fmt: skip
-    return metrics
+    return record

@@ -125,7 +125,8 @@ def test_a_whole_session_calibrates_identifies_finetunes_and_evaluates(protocol,
     metrics = json.loads((run_dir / "metrics.json").read_text())
     fit = metrics["identification"]
     assert 0.02 <= fit["recruitable_fraction"] <= 1.0 and fit["rmse_deg"] < 10.0
-    assert [row["episode"] for row in metrics["train"]["finetune"]] == [2, 3]
+    assert metrics["train"]["phases"] == {"pretrain": 2, "finetune": 2}
+    assert [row["episode"] for row in metrics["train"]["history"]] == [0, 1, 2, 3]
     assert metrics["eval"]["trajectory"]["rmse"] < 40.0
     assert metrics["timing"]["ticks"] > 0 and metrics["eval_timing"]["jitter_p99_ms"] < 20.0
     assert json.loads((run_dir / "imu_calibration.json").read_text())["reference_angle_deg"] > 0
