@@ -1,7 +1,7 @@
 """Action patterns: a state-dependent on/off mask applied to the policy's intensities, the same prior the PID has.
 
 For cycling the PID baseline stimulates ``output * pattern(crank angle)`` with de Sousa et al.'s (2016) crank-angle
-muscle-selection windows (``fesrl.plants.cycling_model.muscle_selection_pattern``). ``cycling_selection`` gives the
+muscle-selection windows (``fesrl.physiology.cycling_pattern``). ``cycling_selection`` gives the
 SAC agent the same windows: it chooses each muscle's intensity, and a muscle outside its window gets none. Without
 them SAC kept antagonists partly on, which brakes the crank (measured on cycling after 40 episodes: stimulation RMS
 0.48-0.58 against the PID's 0.24, 0.28-0.29 with the windows; README, "SAC-GRU on cycling").
@@ -16,8 +16,8 @@ from collections.abc import Callable
 
 import numpy as np
 
-from fesrl.control.pid import crank_angle_ahead_deg
 from fesrl.envs.tasks import TaskSpec
+from fesrl.physiology.cycling_pattern import crank_angle_ahead_deg, muscle_selection_pattern
 
 ActionMask = Callable[[np.ndarray], np.ndarray]
 """``obs (..., obs_dim)`` in physical units -> mask ``(..., channels)`` in {0, 1}, float32."""
@@ -45,8 +45,6 @@ def action_mask(name: str, task: TaskSpec, channels: int, lookahead_s: float) ->
         raise ValueError(f"action_pattern {name!r} needs the 6-channel cycling task, got {task.name} ({channels} ch)")
     if not np.isfinite(lookahead_s) or lookahead_s < 0:
         raise ValueError(f"action_pattern_lookahead_s must be finite and >= 0, got {lookahead_s}")
-    from fesrl.plants.cycling_model import muscle_selection_pattern  # imports MuJoCo: only when used
-
     angle_index, cadence_index = task.periodic_indices[0], task.tracked_index
 
     def cycling_selection(obs: np.ndarray) -> np.ndarray:

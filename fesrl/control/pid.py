@@ -3,7 +3,7 @@
 - ``vertical``: error in deg -> biceps intensity in [0, 1].
 - ``horizontal``: error in deg -> signed output in [-1, 1]; positive drives the biceps channel, negative the triceps.
 - ``cycling``: cadence error in RPM -> intensity in [0, 1], multiplied channel by channel by de Sousa et al.'s (2016)
-  crank-angle muscle-selection pattern (``fesrl.plants.cycling_model.muscle_selection_pattern``).
+  crank-angle muscle-selection pattern (``fesrl.physiology.cycling_pattern.muscle_selection_pattern``).
 
 The PID (``pid_step``) uses conditional integration as anti-windup (the integrator is frozen while the output is
 saturated and the error would push it further into saturation: Astrom & Hagglund, "Advanced PID Control", 2006,
@@ -11,8 +11,7 @@ sec. 3.5), a derivative on the low-pass filtered measurement rather than on the 
 an output clamped to ``[output_min, output_max]``. The only tuned parameters are the three gains; ``bias`` is a fixed
 feed-forward offset, 0 by default.
 
-This module is pure: it imports no MuJoCo (the cycling pattern is imported only when a cycling controller is built
-without one).
+This module is pure: it imports no MuJoCo.
 """
 
 from __future__ import annotations
@@ -28,6 +27,7 @@ import numpy as np
 from fesrl.atomic_io import write_atomic
 from fesrl.control.base import Transition
 from fesrl.envs.tasks import TaskSpec, arm_task, cycling_task
+from fesrl.physiology.cycling_pattern import crank_angle_ahead_deg, muscle_selection_pattern
 
 SCENARIOS = ("vertical", "horizontal", "cycling")
 PID_FILE_FORMAT = "fesrl-pid-v1"
@@ -40,15 +40,6 @@ PatternFn = Callable[[float, float], np.ndarray]
 
 CRANK_ANGLE_INDEX = 0
 """Index of the crank angle (deg) in the cycling observation (``fesrl.envs.tasks.cycling_task``)."""
-DEG_S_PER_RPM = 6.0
-"""One RPM is 6 deg/s."""
-
-
-def crank_angle_ahead_deg(
-    crank_angle_deg: float | np.ndarray, cadence_rpm: float | np.ndarray, lookahead_s: float
-) -> float | np.ndarray:
-    """Crank angle (deg) ``lookahead_s`` ahead at the current cadence (RPM): where a stimulation pattern is read."""
-    return crank_angle_deg + cadence_rpm * DEG_S_PER_RPM * lookahead_s
 
 DERIVATIVE_FILTER_S = {"vertical": 0.0, "horizontal": 0.0, "cycling": 0.1}
 """Default time constant (s) of the low-pass before the derivative. Arm: none. The simulated angle is noise-free,
@@ -197,12 +188,6 @@ def _no_pattern(crank_angle_deg: float, cadence_rpm: float) -> np.ndarray:
     raise RuntimeError("the arm scenarios have no muscle-selection pattern")
 
 
-def _default_pattern() -> PatternFn:
-    from fesrl.plants.cycling_model import muscle_selection_pattern  # imports MuJoCo: only when needed
-
-    return muscle_selection_pattern
-
-
 DEFAULT_GAINS: dict[str, PidGains] = {
     "vertical": PidGains(kp=0.009934, ki=0.03845, kd=0.001732),
     "horizontal": PidGains(kp=0.006384, ki=0.0596, kd=0.002009),
@@ -222,7 +207,7 @@ class PidController:
         dt_s: control period (s), ``env.unwrapped.dt``; ``None`` for the scenario's default.
         config: fixed PID settings; ``None`` for ``PidConfig.for_scenario(scenario)``.
         pattern: cycling only: ``(crank_angle_deg, cadence_rpm) -> (6,)`` muscle-selection pattern; ``None`` for
-            de Sousa's (``fesrl.plants.cycling_model.muscle_selection_pattern``, which shifts the windows earlier
+            de Sousa's (``fesrl.physiology.cycling_pattern.muscle_selection_pattern``, which shifts the windows earlier
             with cadence).
         pattern_lookahead_s: cycling only: the pattern is read at the crank angle this far ahead (s); ``None`` for
             half a control period, the middle of the interval over which the intensity is held.
@@ -249,7 +234,7 @@ class PidController:
         self.pattern_lookahead_s = 0.5 * self.dt_s if pattern_lookahead_s is None else float(pattern_lookahead_s)
         self._pattern: PatternFn = _no_pattern
         if scenario == "cycling":
-            self._pattern = _default_pattern() if pattern is None else pattern
+            self._pattern = muscle_selection_pattern if pattern is None else pattern
         self.state = PidState()
         self.last_output = 0.0
         """The PID output of the last ``act`` (before the channel mapping)."""

@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 
 from fesrl.control.base import Controller, Transition
+from fesrl.measures import rmse
 
 
 @dataclass(frozen=True)
@@ -42,14 +43,6 @@ class EpisodeResult:
     def episode_return(self) -> float:
         """Sum of the rewards."""
         return float(np.sum(self.rewards))
-
-
-def rmse(measured: np.ndarray, target: np.ndarray) -> float:
-    """Root-mean-square of ``measured - target`` (same unit); both of shape ``(T,)``."""
-    error = np.asarray(measured, dtype=np.float64) - np.asarray(target, dtype=np.float64)
-    if error.size == 0:
-        raise ValueError("rmse of an empty episode")
-    return float(np.sqrt(np.mean(error**2)))
 
 
 def run_episode(

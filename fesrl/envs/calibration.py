@@ -13,7 +13,7 @@ import numpy as np
 
 from fesrl.envs.fes_env import FesEnv
 from fesrl.envs.scenarios import make_env
-from fesrl.plants.cycling_model import muscle_selection_pattern
+from fesrl.physiology.cycling_pattern import muscle_selection_pattern
 
 CONSTANT_INTENSITY = 0.8
 """Intensity of the constant-stimulation fatigue test (normalised)."""

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fesrl.control.rollout import rmse  # one definition, shared with tuning and training
+from fesrl.measures import rmse  # one definition, shared with tuning and training
 
 __all__ = [
     "episode_metrics",

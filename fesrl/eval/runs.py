@@ -11,6 +11,7 @@ for gains tuned by CMA-ES (``fesrl run controller=pid``, or ``eval`` with ``cont
 
 from __future__ import annotations
 
+import itertools
 import math
 import re
 from collections.abc import Iterable, Sequence
@@ -162,16 +163,32 @@ def sweep_jobs(path: Path) -> Sweep:
     shown = [o for o in task if not o.startswith("command=")]
     command = " ".join(["fesrl", job, "-m", *shown, *launcher])
     try:
-        from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
-        from hydra.core.override_parser.overrides_parser import OverridesParser
-
-        batches = BasicSweeper.split_arguments(OverridesParser.create().parse_overrides(task), None)
         jobs: tuple[str, ...] | None = tuple(
-            " ".join(o for o in job if not o.startswith("command=")) for batch in batches for job in batch
+            " ".join(o for o in job if not o.startswith("command=")) for job in expand_sweep(task)
         )
     except Exception:  # an override Hydra's parser rejects: the jobs are unknown, not fatal
         jobs = None
     return Sweep(path, command, jobs)
+
+
+def expand_sweep(overrides: Sequence[str]) -> list[list[str]]:
+    """The jobs of a basic Hydra sweep: the Cartesian product of each override's values, in Hydra's order.
+
+    Built on Hydra's public override parser (what ``BasicSweeper.split_arguments`` does, without its internals);
+    raises on a range or interval sweep, which the basic sweeper does not run either.
+    """
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    choices = []
+    for override in OverridesParser.create().parse_overrides(list(overrides)):
+        key = override.get_key_element()
+        if not override.is_sweep_override():
+            choices.append([f"{key}={override.get_value_element_as_str()}"])
+        elif override.is_discrete_sweep():
+            choices.append([f"{key}={value}" for value in override.sweep_string_iterator()])
+        else:
+            raise ValueError(f"{key}: the basic sweeper runs discrete sweeps only")
+    return [list(job) for job in itertools.product(*choices)]
 
 
 def _candidate_dirs(root: Path) -> Iterable[Path]:

@@ -7,8 +7,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from fesrl.physiology.cycling_pattern import CHANNEL_NAMES
 from fesrl.plants.cycling_model import (
-    CHANNEL_NAMES,
     cadence_rpm,
     crank_angle_deg,
     load_cycling_model,

@@ -5,7 +5,8 @@ leg pair (CC BY 3.0, OpenSim / Stanford NMBL) on de Sousa et al.'s (2016) rig: p
 locked, each foot pinned to its pedal by a ``connect`` equality. One degree of freedom is left, the crank angle.
 
 Crank angle convention: 0 deg = right pedal at the top, increasing forward (the top of the circle moves away from the
-rider); cadence in RPM, positive forward. This module also holds de Sousa's muscle-selection windows (pure maths).
+rider); cadence in RPM, positive forward.
+The stimulated muscles and their crank-angle windows are ``fesrl.physiology.cycling_pattern``.
 """
 
 from __future__ import annotations
@@ -35,16 +36,6 @@ MUSCLE_NAMES: tuple[str, ...] = tuple(
 )
 """The 18 muscle actuators in model order: the 9 right-leg muscles, then the same 9 of the left leg."""
 
-CHANNEL_NAMES: tuple[str, ...] = (
-    "rect_fem_r",
-    "glut_max_r",
-    "hamstrings_r",
-    "rect_fem_l",
-    "glut_max_l",
-    "hamstrings_l",
-)
-"""The 6 stimulated muscles (de Sousa et al. 2016), one stimulation channel each, in channel order."""
-
 CRANK_JOINT = "crank"
 LEG_JOINTS = {"r": ("hip_flexion_r", "knee_angle_r"), "l": ("hip_flexion_l", "knee_angle_l")}
 DEFAULT_TIMESTEP_S = 0.002
@@ -55,19 +46,6 @@ TRAINER_DAMPING_NM_S_RAD = 1.0
 frictionless; without a load any sustained pattern spins it up to about 270 RPM whatever the activation (only the
 muscles' force-velocity curve limits it), so cadence control needs one. de Sousa's rig applied a load torque too
 (``gear_load`` actuator, CyclingLibrary/gear_load_v2.m)."""
-
-# de Sousa et al. (2016) stimulation windows for the right leg, (start, end) crank angle in deg, in channel order of
-# the muscles; the left leg's windows are the right's plus 180 deg.
-# Source: docs/reference/cycling.md / CyclingLibrary/profile.m.
-RIGHT_WINDOWS_DEG: dict[str, tuple[float, float]] = {
-    "rect_fem": (300.0, 40.0),
-    "glut_max": (30.0, 100.0),
-    "hamstrings": (70.0, 170.0),
-}
-LEFT_OFFSET_DEG = 180.0
-PHASE_ADVANCE_DEG = 30.0
-"""Windows move earlier by ``PHASE_ADVANCE_DEG * omega / PHASE_ADVANCE_REF_DEG_S`` (de Sousa's profile.m)."""
-PHASE_ADVANCE_REF_DEG_S = 500.0
 
 _IK_STEP_RAD = 1e-6  # central-difference step of the crank angle for joint velocities
 _RPM_PER_RAD_S = 60.0 / (2.0 * math.pi)
@@ -208,30 +186,3 @@ def set_pose_at_crank_angle(
         dof = int(model.jnt_dofadr[np.flatnonzero(model.jnt_qposadr == adr)[0]])
         data.qvel[dof] = (ahead[adr] - behind[adr]) / (2.0 * _IK_STEP_RAD) * omega_rad_s
     mujoco.mj_forward(model, data)
-
-
-def muscle_selection_pattern(crank_angle_deg: float | np.ndarray, cadence_rpm: float | np.ndarray = 0.0) -> np.ndarray:
-    """de Sousa et al.'s (2016) on/off stimulation pattern at a crank angle.
-
-    Right leg: quadriceps (rectus femoris) 300 -> 40 deg, gluteus maximus 30 -> 100 deg, hamstrings 70 -> 170 deg;
-    left leg the same plus 180 deg. Every window starts and ends ``30 deg * omega / (500 deg/s)`` earlier.
-
-    Args:
-        crank_angle_deg: crank angle (deg), any real number, or an array of them.
-        cadence_rpm: cadence (RPM), positive forward; sets the phase advance; broadcasts with the angle.
-
-    Returns:
-        shape ``(..., 6)`` (``(6,)`` for scalars), in ``CHANNEL_NAMES`` order: 1.0 inside a window (start included,
-        end excluded), else 0.0.
-    """
-    angle, cadence = np.broadcast_arrays(np.asarray(crank_angle_deg, np.float64), np.asarray(cadence_rpm, np.float64))
-    advance_deg = PHASE_ADVANCE_DEG * cadence * 6.0 / PHASE_ADVANCE_REF_DEG_S
-    pattern = np.zeros((*angle.shape, len(CHANNEL_NAMES)))
-    for i, channel in enumerate(CHANNEL_NAMES):
-        muscle, side = channel.rsplit("_", 1)
-        start, end = RIGHT_WINDOWS_DEG[muscle]
-        offset = LEFT_OFFSET_DEG if side == "l" else 0.0
-        width = (end - start) % 360.0
-        into_window = (angle - (start + offset - advance_deg)) % 360.0
-        pattern[..., i] = into_window < width
-    return pattern

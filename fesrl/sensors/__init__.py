@@ -1,13 +1,30 @@
 """Elbow-angle sources: the Bosch BNO055 IMU pair over serial, its emulator, and a serial-free emulated source.
 
 ``bno055_protocol`` (pure codecs) and ``elbow_angle`` (pure numpy) import no I/O; ``bno055`` needs pyserial.
+The names below are imported on first use, so importing a pure submodule pulls in no I/O.
 """
 
 from __future__ import annotations
 
-from fesrl.sensors.bno055 import Bno055, ElbowImu, SensorError, SensorLost, SensorTimeout
-from fesrl.sensors.elbow_angle import AngleReading, ElbowCalibration, calibrate, calibrate_two_pose
-from fesrl.sensors.emulated import ArmPose, Bno055Emulator, EmulatedAngleSource, PtyBno055Server, TcpBno055Server
+import importlib
+from typing import Any
+
+_EXPORTS = {
+    "fesrl.sensors.bno055": ("Bno055", "ElbowImu", "SensorError", "SensorLost", "SensorTimeout"),
+    "fesrl.sensors.elbow_angle": ("AngleReading", "ElbowCalibration", "calibrate", "calibrate_two_pose"),
+    "fesrl.sensors.emulated": (
+        "ArmPose", "Bno055Emulator", "EmulatedAngleSource", "PtyBno055Server", "TcpBno055Server",
+    ),
+}
+_HOME = {name: module for module, names in _EXPORTS.items() for name in names}
+
+
+def __getattr__(name: str) -> Any:
+    """Import a re-exported name's module on first use, so ``fesrl.sensors.bno055_protocol`` needs no pyserial."""
+    if name not in _HOME:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    return getattr(importlib.import_module(_HOME[name]), name)
+
 
 __all__ = [
     "AngleReading",

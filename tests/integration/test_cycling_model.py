@@ -16,6 +16,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from fesrl.physiology import cycling_pattern as cp
 from fesrl.plants import cycling_model as cm
 from fesrl.plants.mujoco_muscles import actuator_ids
 
@@ -37,7 +38,7 @@ def test_names_order_and_frictionless_crank(model: mujoco.MjModel) -> None:
     names = tuple(model.actuator(i).name for i in range(model.nu))
     assert names == cm.MUSCLE_NAMES
     assert names[:9] == tuple(n.replace("_l", "_r") for n in names[9:])
-    assert set(cm.CHANNEL_NAMES) <= set(names)
+    assert set(cp.CHANNEL_NAMES) <= set(names)
     assert model.opt.timestep == pytest.approx(0.002)
     crank_dof = model.joint(cm.CRANK_JOINT).dofadr[0]
     assert model.dof_damping[crank_dof] == 0.0 and model.dof_frictionloss[crank_dof] == 0.0
@@ -85,21 +86,21 @@ def test_crank_angle_reads_any_real_angle(model: mujoco.MjModel) -> None:
     ],
 )
 def test_selection_pattern_hand_checked(angle_deg: float, cadence_rpm: float, expected: list[int]) -> None:
-    np.testing.assert_array_equal(cm.muscle_selection_pattern(angle_deg, cadence_rpm), expected)
+    np.testing.assert_array_equal(cp.muscle_selection_pattern(angle_deg, cadence_rpm), expected)
 
 
 def test_left_windows_are_right_plus_180() -> None:
     for angle in np.arange(0.0, 360.0, 7.5):
         for cadence in (0.0, 40.0):
-            left = cm.muscle_selection_pattern(angle + 180.0, cadence)[3:]
-            np.testing.assert_array_equal(left, cm.muscle_selection_pattern(angle, cadence)[:3])
+            left = cp.muscle_selection_pattern(angle + 180.0, cadence)[3:]
+            np.testing.assert_array_equal(left, cp.muscle_selection_pattern(angle, cadence)[:3])
 
 
 def _ride(activation: float) -> dict[str, float]:
     """Ride ``RIDE_S`` with the pattern at ``activation``; every physics step sampled."""
     model = cm.load_cycling_model(crank_damping_nm_s_rad=cm.TRAINER_DAMPING_NM_S_RAD)
     data = mujoco.MjData(model)
-    channels = actuator_ids(model, cm.CHANNEL_NAMES)
+    channels = actuator_ids(model, cp.CHANNEL_NAMES)
     legs = [model.joint(j).qposadr[0] for side in "rl" for j in cm.LEG_JOINTS[side]]
     crank = model.joint(cm.CRANK_JOINT).qposadr[0]
     substeps = round(CONTROL_PERIOD_S / model.opt.timestep)
@@ -108,7 +109,7 @@ def _ride(activation: float) -> dict[str, float]:
     for period in range(round(RIDE_S / CONTROL_PERIOD_S)):
         angle, cadence = cm.crank_angle_deg(model, data), cm.cadence_rpm(model, data)
         data.ctrl[:] = 0.0
-        data.ctrl[channels] = activation * cm.muscle_selection_pattern(angle, cadence)
+        data.ctrl[channels] = activation * cp.muscle_selection_pattern(angle, cadence)
         for _ in range(substeps):
             mujoco.mj_step(model, data)
             drift = max(drift, cm.pedal_constraint_error_m(model, data))
@@ -158,9 +159,9 @@ def test_constraints_and_joint_limits_hold_every_step(rides: dict[float, dict[st
 def test_selection_pattern_broadcasts_over_arrays() -> None:
     angles = np.arange(-90.0, 450.0, 3.7)
     cadences = np.linspace(0.0, 80.0, len(angles))
-    batch = cm.muscle_selection_pattern(angles, cadences)
+    batch = cp.muscle_selection_pattern(angles, cadences)
     assert batch.shape == (len(angles), 6)
     pairs = zip(angles, cadences, strict=True)
-    expected = np.stack([cm.muscle_selection_pattern(float(a), float(c)) for a, c in pairs])
+    expected = np.stack([cp.muscle_selection_pattern(float(a), float(c)) for a, c in pairs])
     np.testing.assert_array_equal(batch, expected)
-    assert cm.muscle_selection_pattern(angles[:, None], 40.0).shape == (len(angles), 1, 6)
+    assert cp.muscle_selection_pattern(angles[:, None], 40.0).shape == (len(angles), 1, 6)

@@ -7,7 +7,8 @@ import numpy as np
 from gymnasium.utils.env_checker import check_env
 
 import fesrl  # noqa: F401
-from fesrl.plants.cycling_model import muscle_selection_pattern, pedal_constraint_error_m
+from fesrl.physiology.cycling_pattern import muscle_selection_pattern
+from fesrl.plants.cycling_model import pedal_constraint_error_m
 
 
 def ride(env: gym.Env, intensity: float, seconds: float, start_rpm: float = 40.0) -> np.ndarray:

@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 
 from fesrl.control.pid import PidController, PidGains
-from fesrl.control.rollout import rmse, run_episode
+from fesrl.control.rollout import run_episode
 from fesrl.control.tuning import tune_pid
 from fesrl.envs.scenarios import make_env
+from fesrl.measures import rmse
 
 POOR_START = PidGains(kp=1e-3, ki=1e-3, kd=1e-4)
 """Gains far too low: the integrator needs most of a 10 s episode to lift the arm."""

@@ -91,3 +91,40 @@ def test_module_imports(name: str) -> None:
     if name in OPTIONAL:
         pytest.importorskip(OPTIONAL[name])
     importlib.import_module(name)
+
+
+LAYER_RULES = [
+    ("fesrl.physiology", ("fesrl.physiology",)),
+    ("fesrl.control", ("fesrl.control", "fesrl.envs", "fesrl.physiology", "fesrl.plants.base", "fesrl.stim",
+                       "fesrl.measures", "fesrl.atomic_io")),
+    ("fesrl.eval.metrics", ("fesrl.measures",)),
+    ("fesrl.eval.runs", ("fesrl.logging.run_record",)),
+]  # fmt: skip
+"""(package, the only ``fesrl`` modules its modules may import): the layer breaks that were fixed stay fixed."""
+
+
+@pytest.mark.parametrize(("package", "allowed"), LAYER_RULES)
+def test_layers_import_only_what_they_may(package: str, allowed: tuple[str, ...]) -> None:
+    members = [name for name in MODULES if name == package or name.startswith(package + ".")]
+    assert members
+    for name in members:
+        bad = {m for m in imported_modules(name) if not any(m == a or m.startswith(a + ".") for a in allowed)}
+        assert not bad, f"{name} imports {sorted(bad)}"
+
+
+def test_the_pure_sensor_codecs_need_no_pyserial() -> None:
+    import subprocess
+    import sys
+
+    code = "import sys, fesrl.sensors.bno055_protocol, fesrl.sensors.elbow_angle; print('serial' in sys.modules)"
+    assert subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout == "False\n"
+
+
+def test_expand_sweep_is_the_basic_sweepers_product() -> None:
+    from fesrl.eval.runs import expand_sweep
+
+    assert expand_sweep(["seed=0,1", "controller=pid,sac_gru", "scenario=vertical"]) == [
+        ["seed=0", "controller=pid", "scenario=vertical"], ["seed=0", "controller=sac_gru", "scenario=vertical"],
+        ["seed=1", "controller=pid", "scenario=vertical"], ["seed=1", "controller=sac_gru", "scenario=vertical"],
+    ]  # fmt: skip
+    assert expand_sweep(["seed=range(2)", "a='b,c'"]) == [["seed=0", "a='b,c'"], ["seed=1", "a='b,c'"]]

@@ -152,7 +152,7 @@ def test_cycling_multiplies_the_cadence_pid_by_the_pattern_at_the_lookahead_angl
 
 def test_cycling_default_pattern_is_de_sousas():
     pytest.importorskip("mujoco")
-    from fesrl.plants.cycling_model import CHANNEL_NAMES, muscle_selection_pattern
+    from fesrl.physiology.cycling_pattern import CHANNEL_NAMES, muscle_selection_pattern
 
     controller = PidController("cycling", PidGains(kp=1.0, ki=0.0, kd=0.0), pattern_lookahead_s=0.0)
     obs = np.array([10.0, 0.0, 40.0])

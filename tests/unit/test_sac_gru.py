@@ -311,7 +311,7 @@ def test_short_training_lowers_tracking_error() -> None:
 
 def test_action_pattern_masks_acting_and_every_stored_transition() -> None:
     from fesrl.control.action_pattern import action_mask
-    from fesrl.plants.cycling_model import muscle_selection_pattern
+    from fesrl.physiology.cycling_pattern import muscle_selection_pattern
 
     spec = cycling_task()
     config = dataclasses.replace(TINY, action_pattern="cycling_selection", warmup_episodes=0)
