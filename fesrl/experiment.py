@@ -16,18 +16,18 @@ from omegaconf import DictConfig, OmegaConf
 
 from fesrl.config import ConfigError
 from fesrl.control.pid import PidController
-from fesrl.logging.run_record import RunRecord, read_record, write_record
-from fesrl.runner.build import build_controller, build_env, load_sac, new_sac, trained_controller
+from fesrl.logging.run_record import RunRecord, write_record
+from fesrl.runner.build import build_env
 from fesrl.runner.checks import check
+from fesrl.runner.controllers import controller_kind
 from fesrl.runner.evaluation import compare_figures, evaluate, results_table
-from fesrl.runner.training import train_loop, write_training_log
 from fesrl.runner.tuning import tune
 
 
 def command_eval(cfg: DictConfig, run_dir: Path) -> RunRecord:
     """Evaluate the config's controller on the test trajectories."""
     env = build_env(cfg)
-    controller = build_controller(cfg, env)
+    controller = controller_kind(cfg).build(cfg, env)
     results = evaluate(cfg, controller, run_dir, env)
     record = RunRecord("eval", cfg.scenario.name, cfg.controller.name, int(cfg.seed), eval=results)
     write_record(run_dir, record)
@@ -37,49 +37,26 @@ def command_eval(cfg: DictConfig, run_dir: Path) -> RunRecord:
 
 def command_tune(cfg: DictConfig, run_dir: Path) -> RunRecord:
     """CMA-ES over the PID gains; writes ``pid_gains.yaml`` and ``metrics.json``."""
-    if cfg.controller.name != "pid":
+    if controller_kind(cfg).learns:
         raise ConfigError(f"tune works on controller=pid, not controller={cfg.controller.name}")
     return tune(cfg, run_dir)
 
 
 def command_train(cfg: DictConfig, run_dir: Path) -> RunRecord:
-    """Train SAC (``controller=sac_gru|sac_mlp``) or tune the PID (``controller=pid``).
-
-    SAC: every episode is logged to MCAP; checkpoints go to ``checkpoints/latest.pt`` atomically; with
-    ``resume=<run dir>`` (``execute`` then passes that directory as ``run_dir``) training continues from its last
-    checkpoint.
-    """
-    import torch
-
-    if cfg.controller.name == "pid":
-        return command_tune(cfg, run_dir)
-    torch.set_num_threads(1)
-    env = build_env(cfg)
-    history: list[dict[str, float]] = []
-    if cfg.resume is not None:
-        agent = load_sac(run_dir / "checkpoints" / "latest.pt", env)
-        previous = read_record(run_dir).train
-        history = [] if previous is None else previous.history[: agent.episodes_done]
-    else:
-        agent = new_sac(cfg, env)
-    started = time.perf_counter()
-    train_loop(cfg, env, agent, run_dir, int(cfg.controller.train.episodes), history)
-    record = write_training_log(run_dir, cfg, history)
-    assert record.train is not None
-    record.train.wall_s = time.perf_counter() - started
-    write_record(run_dir, record)
-    return record
+    """Prepare the controller: train SAC (``controller=sac_gru|sac_mlp``) or tune the PID (``controller=pid``)."""
+    return controller_kind(cfg).prepare(cfg, run_dir)
 
 
 def command_run(cfg: DictConfig, run_dir: Path) -> RunRecord:
     """The main job: prepare the controller (tune or train), evaluate it, print the results table."""
     started = time.perf_counter()
-    prepared = command_train(cfg, run_dir)
+    kind = controller_kind(cfg)
+    prepared = kind.prepare(cfg, run_dir)
     env = build_env(cfg)
-    controller = trained_controller(cfg, env, run_dir)
+    controller = kind.trained(run_dir, env, cfg.scenario.name)
     results = evaluate(cfg, controller, run_dir, env)
     record = replace(prepared, command="run", eval=results)
-    if cfg.controller.name != "pid":  # compare with the shipped PID on the same trajectories, same run
+    if kind.learns:  # compare with the shipped PID on the same trajectories, same run
         pid = PidController(cfg.scenario.name, dt_s=env.dt)
         record.baseline_pid = evaluate(cfg, pid, run_dir / "baseline_pid", env, label="pid")
         compare_figures(cfg, run_dir, env.task.unit)

@@ -43,7 +43,8 @@ from fesrl.envs.scenarios import make_env, scenario_defaults
 from fesrl.envs.tasks import arm_task
 from fesrl.logging.run_record import RunRecord, TrainingLog, write_json_atomic, write_record
 from fesrl.plants.hardware import AngleSample, HardwareError, HardwarePlant, first_line
-from fesrl.runner.build import build_controller, env_kwargs, new_sac, trained_controller
+from fesrl.runner.build import env_kwargs, new_sac
+from fesrl.runner.controllers import controller_kind
 from fesrl.runner.episodes import logged_episode, run_metadata
 from fesrl.runner.evaluation import evaluate, results_table
 from fesrl.runner.hardware_config import calibration_schedule, stimulator_settings
@@ -257,10 +258,10 @@ def train_on(cfg: DictConfig, plant: HardwarePlant, run_dir: Path) -> RunRecord:
     env = real_env(cfg, plant, episode_s=float(cfg.scenario.finetune.episode_s))
     fit = calibrate_and_identify(cfg, env, run_dir)
     plant.stop()
-    if cfg.controller.name == "pid":
-        metrics = prepare_pid(cfg, fit, run_dir)
-    else:
+    if controller_kind(cfg).learns:
         metrics = pretrain_and_finetune(cfg, fit, env, run_dir)
+    else:
+        metrics = prepare_pid(cfg, fit, run_dir)
     plant.stop()
     return replace(metrics, scenario="real", identification=fit.as_dict(), timing=plant.timing().as_dict())
 
@@ -275,9 +276,8 @@ def command_train_real(cfg: DictConfig, run_dir: Path) -> RunRecord:
 
 def real_controller(cfg: DictConfig, env: FesEnv, run_dir: Path | None = None) -> Controller:
     """The controller to evaluate: the run's own (``run_dir`` after training) or the config's."""
-    if run_dir is None:
-        return build_controller(model_config(cfg), env)
-    return trained_controller(cfg, env, run_dir, scenario=MODEL_SCENARIO)
+    kind = controller_kind(cfg)
+    return kind.build(model_config(cfg), env) if run_dir is None else kind.trained(run_dir, env, MODEL_SCENARIO)
 
 
 def eval_on(cfg: DictConfig, plant: HardwarePlant, run_dir: Path, trained_in: Path | None = None) -> RunRecord:

@@ -8,12 +8,9 @@ from typing import Any
 from omegaconf import DictConfig, OmegaConf
 
 from fesrl.config import ConfigError, require_file
-from fesrl.control.base import Controller
 from fesrl.control.pid import PidConfig, PidController, PidFileError, PidGains
 from fesrl.envs.fes_env import FesEnv
 from fesrl.envs.scenarios import make_env
-
-SAC_CONTROLLERS = ("sac_gru", "sac_mlp")
 
 
 def env_kwargs(cfg: DictConfig) -> dict[str, Any]:
@@ -87,22 +84,13 @@ def load_sac(path: Path, env: FesEnv) -> Any:
         raise ConfigError(f"controller.checkpoint={path}: {str(error).splitlines()[0]}") from None
 
 
-def build_controller(cfg: DictConfig, env: FesEnv) -> Controller:
-    """The evaluation controller named by ``controller.name``."""
-    if cfg.controller.name == "pid":
-        return build_pid(cfg)
-    if cfg.controller.name in SAC_CONTROLLERS:
-        path = require_file(cfg, "controller.checkpoint", optional=False)
-        assert path is not None
-        return load_sac(path, env)
-    raise ConfigError(f"controller={cfg.controller.name!r} is unknown; choose pid, sac_gru or sac_mlp")
+def trained_pid(run_dir: Path, env: FesEnv, scenario: str) -> PidController:
+    """The PID a tuning left in ``run_dir`` (``pid_gains.yaml``), checked against ``scenario``."""
+    del env  # the gains file holds everything
+    return PidController.load(run_dir / "pid_gains.yaml", expected_scenario=scenario)
 
 
-def trained_controller(cfg: DictConfig, env: FesEnv, run_dir: Path, scenario: str | None = None) -> Controller:
-    """The controller a ``train`` in ``run_dir`` prepared: its ``pid_gains.yaml`` or ``checkpoints/latest.pt``.
-
-    ``scenario``: the scenario the PID was tuned for (default: the config's).
-    """
-    if cfg.controller.name == "pid":
-        return PidController.load(run_dir / "pid_gains.yaml", expected_scenario=scenario or cfg.scenario.name)
+def trained_sac(run_dir: Path, env: FesEnv, scenario: str) -> Any:
+    """The agent a training left in ``run_dir`` (``checkpoints/latest.pt``), checked against ``env``."""
+    del scenario  # the checkpoint is checked against the env's task
     return load_sac(run_dir / "checkpoints" / "latest.pt", env)

@@ -7,8 +7,8 @@ from pathlib import Path
 import yaml
 from omegaconf import DictConfig, OmegaConf
 
-from fesrl.config import ConfigError, check_common, check_pid, check_sac, require_file
-from fesrl.runner.build import SAC_CONTROLLERS, sac_config
+from fesrl.config import ConfigError, check_common
+from fesrl.runner.controllers import controller_kind
 from fesrl.runner.evaluation import evaluation_trajectories
 from fesrl.runner.hardware_config import check_real, check_simulated_stimulator
 
@@ -25,13 +25,7 @@ def check(cfg: DictConfig) -> None:
         check_real(cfg)
     else:
         check_simulated_stimulator(cfg)
-    if cfg.controller.name == "pid":
-        check_pid(cfg)
-    elif cfg.controller.name in SAC_CONTROLLERS:
-        check_sac(cfg)
-        sac_config(cfg)
-        if cfg.command == "eval":
-            require_file(cfg, "controller.checkpoint", optional=False)
+    controller_kind(cfg).check(cfg)
     evaluation_trajectories(cfg)
 
 

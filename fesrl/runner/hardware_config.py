@@ -6,7 +6,7 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
-from fesrl.config import ConfigError, require_choice, require_number
+from fesrl.config import ConfigError, require_number
 from fesrl.envs.identification import CalibrationSchedule
 from fesrl.stim.limits import StimulationLimits
 
@@ -19,7 +19,6 @@ def check_real(cfg: DictConfig) -> None:
         raise ConfigError(f"scenario=real needs stimulator=rehastim1|rehastim2, not stimulator={cfg.stimulator.name}")
     if cfg.command == "tune":
         raise ConfigError("scenario=real: `fesrl train scenario=real controller=pid` tunes on the fitted model")
-    require_choice(cfg, "controller.name", ("pid", "sac_gru", "sac_mlp"))
     for key in ("stimulator.port", "scenario.sensor.upper_arm_port", "scenario.sensor.forearm_port"):
         value = OmegaConf.select(cfg, key)
         if not isinstance(value, str) or not value:

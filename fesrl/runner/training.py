@@ -12,9 +12,35 @@ from omegaconf import DictConfig
 from tqdm import tqdm
 
 from fesrl.envs.fes_env import FesEnv
-from fesrl.logging.run_record import RunRecord, TrainingLog, write_record
+from fesrl.logging.run_record import RunRecord, TrainingLog, read_record, write_record
+from fesrl.runner.build import build_env, load_sac, new_sac
 from fesrl.runner.episodes import logged_episode, run_metadata
 from fesrl.termination import deferred
+
+
+def train_sac(cfg: DictConfig, run_dir: Path) -> RunRecord:
+    """Train SAC in ``run_dir``: every episode logged to MCAP, ``checkpoints/latest.pt`` written atomically.
+
+    With ``resume=<run dir>`` (then ``run_dir`` is that directory) training continues from its last checkpoint.
+    """
+    import torch
+
+    torch.set_num_threads(1)
+    env = build_env(cfg)
+    history: list[dict[str, float]] = []
+    if cfg.resume is not None:
+        agent = load_sac(run_dir / "checkpoints" / "latest.pt", env)
+        previous = read_record(run_dir).train
+        history = [] if previous is None else previous.history[: agent.episodes_done]
+    else:
+        agent = new_sac(cfg, env)
+    started = time.perf_counter()
+    train_loop(cfg, env, agent, run_dir, int(cfg.controller.train.episodes), history)
+    record = write_training_log(run_dir, cfg, history)
+    assert record.train is not None
+    record.train.wall_s = time.perf_counter() - started
+    write_record(run_dir, record)
+    return record
 
 
 def train_episode_seed(seed: int, episode: int) -> int:

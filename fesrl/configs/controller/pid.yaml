@@ -2,6 +2,7 @@
 # vertical/horizontal: PID on angle error (deg); horizontal splits the signed output, + biceps, - triceps.
 # cycling: PID on cadence error (RPM) times the crank-angle muscle-selection pattern (de Sousa et al. 2016).
 name: pid
+kind: pid                   # how it is built, checked and prepared (fesrl.runner.controllers.KINDS)
 gains: null                 # a pid_gains.yaml written by `fesrl tune`; null: the shipped default_gains below
 derivative_filter_s: null   # low-pass (s) on the measurement the derivative acts on; null: scenario default (arm 0, cycling 0.1)
 # Shipped gains: CMA-ES tuned on person=nominal with fatigue on, each by `fesrl run controller=pid scenario=<name> seed=0`

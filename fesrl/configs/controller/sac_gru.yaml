@@ -1,5 +1,6 @@
 # SAC with a GRU state representation and hindsight relabelling (Wannawas et al.).
 name: sac_gru
+kind: sac                   # how it is built, checked and prepared (fesrl.runner.controllers.KINDS)
 checkpoint: null            # eval: a checkpoint written by `fesrl train` (checkpoints/latest.pt)
 train:
   episodes: 40              # training episodes (quick profile: `fesrl run` in ~6 min; profile=paper: 200)
