@@ -23,9 +23,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
-from omegaconf import OmegaConf
 
-from fesrl.control.pid import PidController, PidGains
+from fesrl.control.pid import PidController, shipped_gains
 from fesrl.envs.calibration import (
     channel_action,
     end_of_test_fitness,
@@ -65,9 +64,7 @@ def preset_names() -> list[str]:
 
 
 def shipped_pid(scenario: str, dt_s: float) -> PidController:
-    gains = OmegaConf.load(str(resources.files("fesrl") / "configs" / "controller" / "pid.yaml")).default_gains
-    shipped = gains[scenario]
-    return PidController(scenario, PidGains(shipped.kp, shipped.ki, shipped.kd), dt_s=dt_s)
+    return PidController(scenario, shipped_gains(scenario), dt_s=dt_s)
 
 
 def measure(preset: str) -> tuple[list[Row], dict]:

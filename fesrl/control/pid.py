@@ -20,9 +20,11 @@ import json
 import math
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, replace
+from importlib import resources
 from pathlib import Path
 
 import numpy as np
+import yaml
 
 from fesrl.atomic_io import write_atomic
 from fesrl.control.base import Transition
@@ -188,14 +190,13 @@ def _no_pattern(crank_angle_deg: float, cadence_rpm: float) -> np.ndarray:
     raise RuntimeError("the arm scenarios have no muscle-selection pattern")
 
 
-DEFAULT_GAINS: dict[str, PidGains] = {
-    "vertical": PidGains(kp=0.009934, ki=0.03845, kd=0.001732),
-    "horizontal": PidGains(kp=0.006384, ki=0.0596, kd=0.002009),
-    "cycling": PidGains(kp=0.002992, ki=0.04025, kd=8.609e-06),
-}
-"""Gains tuned by ``fesrl run controller=pid scenario=<name> seed=0`` on ``person=nominal`` (CMA-ES, 148 evaluations
-x 4 random 90 s episodes, half of them starting rested, fatigue on, from ``fesrl.control.tuning.START_GAINS``),
-rounded to 4 digits; the same values ship in ``configs/controller/pid.yaml``."""
+def shipped_gains(scenario: str) -> PidGains:
+    """The shipped gains of ``scenario``: ``default_gains`` of the packaged ``fesrl/configs/controller/pid.yaml``,
+    the one place they are written (the CLI composes the same file)."""
+    _check_scenario(scenario)
+    text = (resources.files("fesrl") / "configs" / "controller" / "pid.yaml").read_text()
+    values = yaml.safe_load(text)["default_gains"][scenario]
+    return PidGains(float(values["kp"]), float(values["ki"]), float(values["kd"]))
 
 
 class PidController:
@@ -203,7 +204,7 @@ class PidController:
 
     Args:
         scenario: ``vertical``, ``horizontal`` or ``cycling``.
-        gains: PID gains (per deg or per RPM); ``None`` for ``DEFAULT_GAINS[scenario]``.
+        gains: PID gains (per deg or per RPM); ``None`` for ``shipped_gains(scenario)``.
         dt_s: control period (s), ``env.unwrapped.dt``; ``None`` for the scenario's default.
         config: fixed PID settings; ``None`` for ``PidConfig.for_scenario(scenario)``.
         pattern: cycling only: ``(crank_angle_deg, cadence_rpm) -> (6,)`` muscle-selection pattern; ``None`` for
@@ -224,7 +225,7 @@ class PidController:
     ) -> None:
         _check_scenario(scenario)
         self.scenario = scenario
-        self.gains = DEFAULT_GAINS[scenario] if gains is None else gains
+        self.gains = shipped_gains(scenario) if gains is None else gains
         self.dt_s = CONTROL_PERIOD_S[scenario] if dt_s is None else float(dt_s)
         if not self.dt_s > 0:
             raise ValueError(f"dt_s must be > 0, got {self.dt_s}")

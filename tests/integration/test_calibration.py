@@ -10,7 +10,7 @@ import pytest
 from omegaconf import OmegaConf
 
 import fesrl
-from fesrl.control.pid import PidController, PidGains
+from fesrl.control.pid import PidController, shipped_gains
 from fesrl.envs.calibration import (
     channel_action,
     end_of_test_fitness,
@@ -54,8 +54,7 @@ def test_constant_stimulation_halves_the_force_in_one_to_three_minutes_and_rest_
 
 
 def shipped_pid(scenario: str, env: gym.Env) -> PidController:
-    gains = OmegaConf.load(CONFIGS / "controller" / "pid.yaml").default_gains[scenario]
-    return PidController(scenario, PidGains(gains.kp, gains.ki, gains.kd), dt_s=env.dt)
+    return PidController(scenario, shipped_gains(scenario), dt_s=env.dt)
 
 
 @pytest.mark.parametrize(

@@ -7,7 +7,7 @@ gains: null                 # a pid_gains.yaml written by `fesrl tune`; null: th
 derivative_filter_s: null   # low-pass (s) on the measurement the derivative acts on; null: scenario default (arm 0, cycling 0.1)
 # Shipped gains: CMA-ES tuned on person=nominal with fatigue on, each by `fesrl run controller=pid scenario=<name> seed=0`
 # (the default tuning budget below, from fesrl.control.tuning.START_GAINS), rounded to 4 digits; the README gives their
-# test RMSEs. Keep in sync with fesrl.control.pid.DEFAULT_GAINS (tests/unit/test_pid_defaults.py).
+# test RMSEs. The one copy: fesrl.control.pid.shipped_gains reads these for the Python API.
 default_gains:
   vertical: {kp: 0.009934, ki: 0.03845, kd: 0.001732}
   horizontal: {kp: 0.006384, ki: 0.0596, kd: 0.002009}
