@@ -45,15 +45,6 @@ test trajectories start rested; ``mixed`` shows the tuner both. Even so the tune
 arm holding 50-80 deg (RMSE up to ~11 deg over 30 s): the rested phase is too short a part of 90 s episodes to
 outweigh the gain the fatigued phase rewards."""
 
-LOG10_BOUNDS: dict[str, tuple[tuple[float, float, float], tuple[float, float, float]]] = {
-    "vertical": ((-5.0, -5.0, -6.0), (0.0, 0.0, -1.0)),
-    "horizontal": ((-5.0, -5.0, -6.0), (0.0, 0.0, -1.0)),
-    "cycling": ((-4.0, -4.0, -6.0), (1.0, 1.0, 0.0)),
-}
-"""``(lower, upper)`` bounds of ``log10([kp, ki, kd])`` per scenario: from gains that do nothing within an episode
-(1e-5 /deg against errors under 100 deg) to gains that saturate the output at 1 deg (or 0.1 RPM) of error."""
-
-
 @dataclass(frozen=True)
 class TuningResult:
     """Outcome of ``tune_pid``.
@@ -175,22 +166,25 @@ def _cma_seed(seed: int) -> int:
 def tune_pid(
     scenario: str,
     env_kwargs: dict[str, Any] | None = None,
-    budget_evaluations: int = 150,
-    episodes_per_eval: int = 3,
-    episode_s: float = 90.0,
-    workers: int = 2,
+    *,
+    budget_evaluations: int,
+    episodes_per_eval: int,
+    episode_s: float,
+    sigma0: float,
+    log10_bounds: tuple[tuple[float, ...], tuple[float, ...]],
+    workers: int = 1,
     seed: int = 0,
     progress: bool = False,
-    *,
     initial_gains: PidGains | None = None,
-    sigma0: float = 1.0,
     popsize: int | None = None,
-    log10_bounds: tuple[tuple[float, ...], tuple[float, ...]] | None = None,
     config: PidConfig | None = None,
     initial_state: InitialState = "mixed",
     output_dir: str | None = None,
 ) -> TuningResult:
     """Tune the PID gains of ``scenario`` with CMA-ES in ``log10`` gain space.
+
+    The budget, episode length, step size and bounds have no defaults here: the CLI's are ``controller.tune`` in
+    ``fesrl/configs/controller/pid.yaml`` (``fesrl.runner.tuning.tune`` passes them), the one place they are written.
 
     Args:
         scenario: ``vertical``, ``horizontal`` or ``cycling``.
@@ -200,13 +194,13 @@ def tune_pid(
             generations only, at least one.
         episodes_per_eval: random training episodes per evaluation (K).
         episode_s: length of a training episode (s).
-        workers: worker processes for the episodes; 1 runs them in this process.
+        workers: worker processes for the episodes; 1 (the default) runs them in this process.
         seed: the one seed: fixes CMA-ES's samples and the training episodes.
         progress: print one line per generation to stderr.
         initial_gains: starting point; ``None`` for ``START_GAINS[scenario]``.
         sigma0: initial CMA-ES step size in decades of gain.
+        log10_bounds: ``(lower, upper)`` of ``log10([kp, ki, kd])``, each three numbers.
         popsize: CMA-ES population size; ``None`` for cma's default (7 for 3 gains).
-        log10_bounds: ``(lower, upper)`` of ``log10([kp, ki, kd])``; ``None`` for ``LOG10_BOUNDS[scenario]``.
         config: fixed PID settings; ``None`` for ``PidConfig.for_scenario(scenario)``.
         initial_state: how training episodes start: ``random`` (the env's random initial state and partly fatigued
             muscles), ``rested`` (rested muscles, default state: how the test trajectories start) or ``mixed``
@@ -227,7 +221,7 @@ def tune_pid(
     env_kwargs = {**(env_kwargs or {}), "episode_s": float(episode_s)}
     config = PidConfig.for_scenario(scenario) if config is None else config
     start = START_GAINS[scenario] if initial_gains is None else initial_gains
-    lower, upper = np.asarray(LOG10_BOUNDS[scenario] if log10_bounds is None else log10_bounds, dtype=np.float64)
+    lower, upper = np.asarray(log10_bounds, dtype=np.float64)
     x0 = np.clip(np.log10(np.maximum(start.as_array(), 10.0**lower)), lower, upper)
     if initial_state not in INITIAL_STATES:
         raise ValueError(f"unknown initial_state {initial_state!r}; choose one of {', '.join(INITIAL_STATES)}")

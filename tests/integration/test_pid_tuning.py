@@ -14,6 +14,9 @@ from fesrl.measures import rmse
 POOR_START = PidGains(kp=1e-3, ki=1e-3, kd=1e-4)
 """Gains far too low: the integrator needs most of a 10 s episode to lift the arm."""
 
+SEARCH = {"sigma0": 1.0, "log10_bounds": ((-5.0, -5.0, -6.0), (0.0, 0.0, -1.0))}
+"""Step size and bounds of the tiny search (tune_pid has no defaults for them; the CLI's are in pid.yaml)."""
+
 
 def tiny_tuning(workers: int):
     return tune_pid(
@@ -24,6 +27,7 @@ def tiny_tuning(workers: int):
         workers=workers,
         seed=1,
         initial_gains=POOR_START,
+        **SEARCH,
     )
 
 
@@ -64,4 +68,5 @@ def test_hand_set_pid_holds_a_constant_vertical_target():
 )
 def test_tune_pid_rejects_bad_arguments(kwargs, message):
     with pytest.raises(ValueError, match=message):
-        tune_pid(**{"scenario": "vertical", **kwargs})
+        budget = {"budget_evaluations": 8, "episodes_per_eval": 1, "episode_s": 1.0}
+        tune_pid(**{"scenario": "vertical", **budget, **SEARCH, **kwargs})
