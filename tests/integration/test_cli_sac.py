@@ -112,8 +112,8 @@ def test_mismatched_or_broken_checkpoint_is_one_line_exit_2(tmp_path: Path) -> N
         (["scenario=cycling", "controller.agent.error_input=false", "controller.agent.her=true"],
          (True, False, 16, "cycling_selection", True)),
         (["scenario=cycling", "controller.agent.action_pattern=null"], (True, True, 16, None, False)),
-        (["scenario=vertical", "controller.her=false"], (False, False, None, None, False)),
-        (["scenario=cycling", "controller.her=true"], (True, True, 16, "cycling_selection", True)),
+        (["scenario=vertical", "controller.agent.her=false"], (False, False, None, None, False)),
+        (["scenario=cycling", "controller.agent.her=true"], (True, True, 16, "cycling_selection", True)),
     ],
 )  # fmt: skip
 def test_scenario_agent_block_sets_the_defaults_and_the_command_line_wins(
@@ -127,3 +127,13 @@ def test_scenario_agent_block_sets_the_defaults_and_the_command_line_wins(
         config = sac_config(compose("config", overrides))
     c = config
     assert (c.observation_input, c.error_input, c.gru_episodes_per_epoch, c.action_pattern, c.her) == expected
+
+
+def test_hindsight_copies_have_one_switch() -> None:
+    from hydra import compose, initialize_config_module
+    from hydra.errors import ConfigCompositionException
+
+    with initialize_config_module(config_module="fesrl.configs", version_base="1.3"):
+        assert "her" not in compose("config", ["controller=sac_gru"]).controller
+        with pytest.raises(ConfigCompositionException, match=r"controller\.her"):
+            compose("config", ["controller.her=false"])

@@ -5,7 +5,6 @@ checkpoint: null            # eval: a checkpoint written by `fesrl train` (check
 train:
   episodes: 40              # training episodes (quick profile: `fesrl run` in ~6 min; profile=paper: 200)
   checkpoint_every: 5       # episodes between checkpoints (always one at the end)
-her: ${oc.select:scenario.agent.her,true}  # hindsight copies (target := value reached); controller.her=false: ablation
 agent:                      # fesrl.control.sac_gru.SACGRUConfig
   hidden_sizes: [256, 256]
   lr: 3.0e-4
@@ -23,7 +22,7 @@ agent:                      # fesrl.control.sac_gru.SACGRUConfig
   gru_batch_episodes: 16
   use_gru: true
   # These default to the scenario's `agent:` block (cycling sets them), else to the paper's agent.
-  her: ${..her}             # set with controller.her (below)
+  her: ${oc.select:scenario.agent.her,true}  # hindsight copies (target := value reached); false: ablation
   target_entropy_per_channel: ${oc.select:scenario.agent.target_entropy_per_channel,-1.0}  # nats per channel
   observation_input: ${oc.select:scenario.agent.observation_input,false}  # policy/critics also see s[t]
   error_input: ${oc.select:scenario.agent.error_input,false}  # ... and tanh((target - measured) / 8)
