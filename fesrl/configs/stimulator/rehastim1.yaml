@@ -1,20 +1,7 @@
 # HASOMED RehaStim 1 over ScienceMode 1 (115200 8N2, RTS/CTS). It has NO device watchdog: fesrl sends the stop on
 # every exit path (normal end, exception, Ctrl-C, SIGTERM). Calibrate current_min_ma/current_max_ma on the person.
+# The settings shared with the RehaStim 2 are in _rehastim_base.yaml; current_max_ma: device max 126 mA, 2 mA steps.
+defaults:
+  - _rehastim_base
+  - _self_
 name: rehastim1
-port: /dev/ttyUSB0           # a device, a pty (see `fesrl emulate`), or socket://host:port
-channels: [1]                # device channel (1-8) of each scenario channel, ascending
-current_min_ma: [10.0]       # motor threshold per channel (mA): the current of the smallest non-zero intensity
-current_max_ma: [40.0]       # current at intensity 1 per channel (mA); never exceeded (device max 126, 2 mA steps)
-pulse_width_us: [300]        # per channel (us), 20-500
-frequency_hz: 50.0           # stimulation frequency (Hz), on the device's 0.5 ms grid
-ack_timeout_s: 0.5           # each command's acknowledgement must arrive within this (s)
-max_intensity: 1.0           # safety gate: normalised ceiling per channel, in (0, 1]
-max_slew_per_s: 2.0          # safety gate: largest intensity change per s (null: none)
-max_session_s: 1800.0        # stimulation stops and the session ends after this long (s)
-emulator:                    # `fesrl emulate`: the emulated person behind this device (fesrl.emulate.PersonConfig)
-  strength: 1.0              # x the nominal person's reachable fraction (person.arm.reachable_fraction)
-  threshold_ma: 14.0         # motor threshold at 300 us (mA)
-  saturation_ma: 40.0        # full recruitment at 300 us (mA)
-  fatigue_rate: 1.0          # x the nominal person's Riener fatigue speed
-  channel: 1                 # device channel on the biceps
-  duration_s: null           # serve this long (s), or until SIGINT/SIGTERM

@@ -1,0 +1,20 @@
+# Settings both HASOMED RehaStim devices share (rehastim1.yaml and rehastim2.yaml include this file first and set
+# their name and device limits). Not a stimulator by itself: choose stimulator=rehastim1 or rehastim2.
+name: ???                    # set by rehastim1.yaml / rehastim2.yaml
+port: /dev/ttyUSB0           # a device, a pty (see `fesrl emulate`), or socket://host:port
+channels: [1]                # device channel (1-8) of each scenario channel, ascending
+current_min_ma: [10.0]       # motor threshold per channel (mA): the current of the smallest non-zero intensity
+current_max_ma: [40.0]       # current at intensity 1 per channel (mA); never exceeded (device maximum: rehastim1/2.yaml)
+pulse_width_us: [300]        # per channel (us), 20-500
+frequency_hz: 50.0           # stimulation frequency (Hz), on the device's 0.5 ms grid
+ack_timeout_s: 0.5           # each command's acknowledgement must arrive within this (s)
+max_intensity: 1.0           # safety gate: normalised ceiling per channel, in (0, 1]
+max_slew_per_s: 2.0          # safety gate: largest intensity change per s (null: none)
+max_session_s: 1800.0        # stimulation stops and the session ends after this long (s)
+emulator:                    # `fesrl emulate`: the emulated person behind this device (fesrl.emulate.PersonConfig)
+  strength: 1.0              # x the nominal person's reachable fraction (person.arm.reachable_fraction)
+  threshold_ma: 14.0         # motor threshold at 300 us (mA)
+  saturation_ma: 40.0        # full recruitment at 300 us (mA)
+  fatigue_rate: 1.0          # x the nominal person's Riener fatigue speed
+  channel: 1                 # device channel on the biceps
+  duration_s: null           # serve this long (s), or until SIGINT/SIGTERM
