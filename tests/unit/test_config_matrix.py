@@ -1,0 +1,88 @@
+"""Every scenario x controller x stimulator x profile composes (Hydra's compose API, in-process) and the CLI's
+check accepts the valid ones and refuses the others with a one-line ``ConfigError``.
+
+The options are read from the packaged config groups, so a new scenario, controller, stimulator or profile file joins
+the matrix by itself (files starting with ``_`` are shared bases, not choices).
+"""
+
+from __future__ import annotations
+
+import itertools
+from importlib import resources
+
+import pytest
+from hydra import compose, initialize_config_module
+from omegaconf import DictConfig
+
+from fesrl.config import ConfigError
+from fesrl.runner.checks import check
+from fesrl.runner.hardware_config import HARDWARE_STIMULATORS
+
+
+def group_options(group: str) -> list[str]:
+    folder = resources.files("fesrl") / "configs" / group
+    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".yaml") and not p.name.startswith("_"))
+
+
+GROUPS = ("scenario", "controller", "stimulator", "profile")
+OPTIONS = {group: group_options(group) for group in GROUPS}
+MATRIX = list(itertools.product(*(OPTIONS[g] for g in GROUPS)))
+
+
+def composed(overrides: list[str]) -> DictConfig:
+    with initialize_config_module(config_module="fesrl.configs", version_base="1.3"):
+        return compose("config", overrides)
+
+
+def expected_refusal(scenario: str, stimulator: str) -> str | None:
+    """The start of the one-line error the check gives, or ``None`` for a valid combination."""
+    if scenario == "real" and stimulator not in HARDWARE_STIMULATORS:
+        return "scenario=real needs stimulator=rehastim1|rehastim2"
+    if scenario != "real" and stimulator in HARDWARE_STIMULATORS:
+        return f"stimulator={stimulator} drives a person"
+    return None
+
+
+def test_the_matrix_covers_every_shipped_choice() -> None:
+    assert {"vertical", "horizontal", "cycling", "real"} <= set(OPTIONS["scenario"])
+    assert {"pid", "sac_gru", "sac_mlp"} <= set(OPTIONS["controller"])
+    assert {"sim", "rehastim1", "rehastim2"} <= set(OPTIONS["stimulator"])
+    assert {"quick", "paper"} <= set(OPTIONS["profile"])
+    assert len(MATRIX) == len(OPTIONS["scenario"]) * len(OPTIONS["controller"]) * 3 * len(OPTIONS["profile"])
+
+
+@pytest.mark.parametrize(("scenario", "controller", "stimulator", "profile"), MATRIX)
+def test_every_combination_composes_and_is_checked(scenario: str, controller: str, stimulator: str, profile: str):
+    cfg = composed([f"scenario={scenario}", f"controller={controller}", f"stimulator={stimulator}",
+                    f"profile={profile}", "command=run"])  # fmt: skip
+    assert (cfg.scenario.name, cfg.controller.name, cfg.stimulator.name, cfg.profile_name) == (
+        scenario, controller, stimulator, profile
+    )  # fmt: skip
+    refusal = expected_refusal(scenario, stimulator)
+    if refusal is None:
+        check(cfg)
+        return
+    with pytest.raises(ConfigError) as caught:
+        check(cfg)
+    message = str(caught.value)
+    assert message.startswith(refusal)
+    assert "\n" not in message
+
+
+@pytest.mark.parametrize(
+    ("overrides", "refusal"),
+    [
+        (["command=eval", "controller=sac_gru"], "controller.checkpoint=None must be a file path"),
+        (["command=eval", "controller=sac_mlp", "scenario=cycling"], "controller.checkpoint=None must be a file path"),
+        (["command=tune", "controller=pid", "scenario=real", "stimulator=rehastim2"], "scenario=real: `fesrl train"),
+    ],
+)
+def test_command_specific_refusals(overrides: list[str], refusal: str) -> None:
+    with pytest.raises(ConfigError) as caught:
+        check(composed(overrides))
+    assert str(caught.value).startswith(refusal) and "\n" not in str(caught.value)
+
+
+@pytest.mark.parametrize("command", ["run", "train", "tune", "eval"])
+def test_the_pid_passes_the_check_for_every_command(command: str) -> None:
+    check(composed([f"command={command}", "controller=pid"]))
