@@ -198,7 +198,10 @@ def test_rehastim2_keep_alive_holds_stimulation_while_the_host_is_idle(kind, ser
         idle_from = time.monotonic()
         time.sleep(3.2)
         assert on_channels(server.output()) == [25, 19]
-        assert all(currents == [25, 19] for t, currents in recorder.events if t >= idle_from)
+        # The emulator reports changes only: the last one set the requested currents and none came while the host
+        # was idle (a watchdog stop would show as a change to [0, 0]).
+        assert recorder.events and recorder.events[-1][1] == [25, 19]
+        assert [t for t, _ in recorder.events if t >= idle_from + 0.5] == []
         assert device.watchdog_expiries == 0
         keep_alives = [t for t, m in device.history if isinstance(m, sm2.Watchdog) and t >= idle_from]
         assert len(keep_alives) >= 8 and max(np.diff(keep_alives)) < 0.5
