@@ -26,6 +26,8 @@ from fesrl.logging.run_record import read_record
 from fesrl.runner.build import build_env
 
 TARGET_ERROR = {"vertical": 5.0, "horizontal": 5.0, "cycling": 10.0}
+TARGET_ACT_US = 1000.0
+"""A paper-sized agent's ``act`` (GRU step + actor, with exploration) must take under 1 ms."""
 SMOKE_OVERRIDES = [
     "controller.train.episodes=3", "scenario.env.episode_s=5", "controller.agent.updates_per_episode=20",
     "controller.agent.batch_size=32", "controller.agent.hidden_sizes=[32,32]",
@@ -55,6 +57,26 @@ def act_latency_us(run_dir: Path, cfg: DictConfig, calls: int = 2000) -> float:
     for _ in range(calls):
         start = time.perf_counter()
         agent.act(obs)
+        times.append(time.perf_counter() - start)
+    return float(np.median(times) * 1e6)
+
+
+def paper_agent_act_us(calls: int = 2000) -> float:
+    """Median wall time of one exploring ``act`` of an untrained paper-sized agent (GRU(20), 256x256 actor) on the
+    vertical arm, in us: the latency the real-time loop budgets for (``TARGET_ACT_US``)."""
+    import torch
+
+    from fesrl.control.sac_gru import SACGRUAgent, SACGRUConfig
+    from fesrl.envs.tasks import arm_task
+
+    torch.set_num_threads(1)
+    agent = SACGRUAgent(arm_task("vertical"), 1, SACGRUConfig())
+    obs = np.array([40.0, 0.0, 70.0], dtype=np.float32)
+    agent.reset(obs)
+    times = []
+    for _ in range(calls):
+        start = time.perf_counter()
+        agent.act(obs, explore=True)
         times.append(time.perf_counter() - start)
     return float(np.median(times) * 1e6)
 
@@ -142,7 +164,11 @@ def main() -> None:
             share, act = 100 * r["learning_share"], r["act_latency_us"]
             print(f"{scenario:<11}{seed:>5}{r['episodes']:>9}{r['final_error']:>10.2f}{r['target_error']:>7.1f}"
                   f"{to_ep:>10}{to_s:>9}{rate:>7}{share:>7.0f}%{act:>8.0f}")  # fmt: skip
-    args.out.write_text(json.dumps({"overrides": overrides, "results": results}, indent=2) + "\n")
+    paper_act = paper_agent_act_us()
+    verdict = "met" if paper_act < TARGET_ACT_US else "NOT met"
+    print(f"paper-sized agent act: {paper_act:.0f} us (target < {TARGET_ACT_US:.0f} us: {verdict})")
+    payload = {"overrides": overrides, "results": results, "paper_agent_act_us": paper_act}
+    args.out.write_text(json.dumps(payload, indent=2) + "\n")
     print(f"wrote {args.out}")
 
 

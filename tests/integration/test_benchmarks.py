@@ -32,9 +32,11 @@ def test_bench_learning_smoke(tmp_path: Path) -> None:
     result = run_script("bench_learning.py", "--smoke", "--runs-dir", str(tmp_path / "runs"), "--out", str(out),
                         cwd=tmp_path)  # fmt: skip
     assert result.returncode == 0, result.stderr
-    row = json.loads(out.read_text())["results"]["vertical"]["0"]
+    data = json.loads(out.read_text())
+    row = data["results"]["vertical"]["0"]
     assert row["episodes"] == 3 and row["final_error"] > 0 and 0 < row["learning_share"] < 1
     assert row["sac_updates_per_s"] > 0 and row["act_latency_us"] > 0
+    assert data["paper_agent_act_us"] > 0 and "paper-sized agent act" in result.stdout  # no timing bound here
     again = tmp_path / "from_runs.json"
     result = run_script("bench_learning.py", "--from-runs", str(tmp_path / "runs"), "--out", str(again), cwd=tmp_path)
     assert result.returncode == 0, result.stderr

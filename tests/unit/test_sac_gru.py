@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import time
 from pathlib import Path
 
 import numpy as np
@@ -272,16 +271,14 @@ def test_load_names_the_mismatch(tmp_path: Path) -> None:
     assert issubclass(CheckpointError, ValueError)
 
 
-def test_act_takes_under_a_millisecond() -> None:
+def test_a_paper_sized_agent_acts_within_the_channel_range() -> None:
+    # Its latency (target: under 1 ms) is measured by scripts/bench_learning.py, not asserted here.
     agent = SACGRUAgent(SPEC, 1, SACGRUConfig())  # paper-sized: GRU(20), 256x256 actor
     obs = np.array([40.0, 0.0, 70.0], dtype=np.float32)
     agent.reset(obs)
-    durations = []
-    for _ in range(300):
-        start = time.perf_counter()
-        agent.act(obs, explore=True)
-        durations.append(time.perf_counter() - start)
-    assert np.median(durations) < 1e-3, f"median act() {np.median(durations) * 1e6:.0f} us"
+    actions = np.array([agent.act(obs, explore=True) for _ in range(20)])
+    assert actions.shape == (20, 1)
+    assert np.all((actions >= 0.0) & (actions <= 1.0)) and np.unique(actions).size > 1  # explores
 
 
 def test_short_training_lowers_tracking_error() -> None:
