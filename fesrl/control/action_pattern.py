@@ -3,8 +3,7 @@
 For cycling the PID baseline stimulates ``output * pattern(crank angle)`` with de Sousa et al.'s (2016) crank-angle
 muscle-selection windows (``fesrl.physiology.cycling_pattern``). ``cycling_selection`` gives the
 SAC agent the same windows: it chooses each muscle's intensity, and a muscle outside its window gets none. Without
-them SAC kept antagonists partly on, which brakes the crank (measured on cycling after 40 episodes: stimulation RMS
-0.48-0.58 against the PID's 0.24, 0.28-0.29 with the windows; README, "SAC-GRU on cycling").
+them SAC kept antagonists partly on, which brakes the crank (docs/notes.md, "SAC-GRU"; README, "SAC-GRU on cycling").
 
 A mask is a pure function of the physical observation, so the agent recomputes it for every stored transition and
 the critics always see the intensities the muscles got.

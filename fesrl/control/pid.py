@@ -45,10 +45,10 @@ CRANK_ANGLE_INDEX = 0
 
 DERIVATIVE_FILTER_S = {"vertical": 0.0, "horizontal": 0.0, "cycling": 0.1}
 """Default time constant (s) of the low-pass before the derivative. Arm: none. The simulated angle is noise-free,
-and the filter's lag costs phase margin that the 10 Hz loop (0.26 s activation lag plus the held sample) lacks: with
-0.1 s, the best tuned vertical PID did worse on held-out random episodes (6.8 vs 6.2 deg RMSE). On hardware with a
-noisy angle sensor, set a filter and re-tune. Cycling: the cadence ripples within each crank turn (the legs push in
-turn); 0.1 s keeps an unfiltered derivative from amplifying the 20 Hz sample-to-sample jitter (tuned Kd is ~0)."""
+and the filter's lag costs phase margin that the 10 Hz loop (0.26 s activation lag plus the held sample) lacks
+(docs/notes.md, "PID"). On hardware with a noisy angle sensor, set a filter and re-tune. Cycling: the cadence ripples
+within each crank turn (the legs push in turn); 0.1 s keeps an unfiltered derivative from amplifying the 20 Hz
+sample-to-sample jitter (tuned Kd is ~0)."""
 
 
 class PidFileError(ValueError):

@@ -51,8 +51,7 @@ class SACGRUConfig:
     """Polyak factor of the target critics."""
     target_entropy_per_channel: float = -1.0
     """Entropy the temperature tuning holds, per channel (nats; -1 is SAC's usual ``-action_dim`` in all). Lower
-    would let the policy hold a channel nearer 0 intensity; on cycling without the action pattern, -3 and -5 tracked
-    worse than -1 after 40 episodes (README), so every scenario keeps -1."""
+    would let the policy hold a channel nearer 0 intensity; every scenario keeps -1 (docs/notes.md, "SAC-GRU")."""
     batch_size: int = 256
     """Transitions per SAC update."""
     updates_per_episode: int = 1000
@@ -75,10 +74,8 @@ class SACGRUConfig:
     """False: the ``sac_mlp`` ablation, the networks see the normalised raw observation."""
     observation_input: bool = False
     """True: actor and critics see ``concat(z[t], s[t], target[t])``, the GRU's summary of the history *and* the
-    normalised measurement itself (crank angle as sin/cos), not the summary alone (the paper). Ours, for cycling:
-    before the action pattern it lowered the paper's agent's test RMSE from 11.24 / 6.52 to 6.31 / 5.71 RPM (seeds
-    0 / 1); with the pattern its effect is unclear (README). No effect with ``use_gru=False`` (the measurement is
-    already the input)."""
+    normalised measurement itself (crank angle as sin/cos), not the summary alone (the paper). Ours, on for cycling
+    (docs/notes.md, "SAC-GRU"). No effect with ``use_gru=False`` (the measurement is already the input)."""
     error_input: bool = False
     """True: the networks also see the tracking error at a fixed gain
     (:meth:`~fesrl.control.state_rep.ObservationScaler.error_feature`), recomputed for hindsight copies. Ours: the
@@ -90,7 +87,7 @@ class SACGRUConfig:
     """The pattern is read this far ahead along the crank (s): half the 0.05 s cycling control period, as the PID."""
     gru_episodes_per_epoch: int | None = None
     """At most this many stored episodes (drawn at random) per GRU epoch; None: all of them. Bounds the learning
-    phase's GRU cost, which otherwise grows with the buffer (18 ms per 1800-step episode and epoch, measured)."""
+    phase's GRU cost, which otherwise grows with the buffer (docs/notes.md, "SAC-GRU")."""
     warmup_episodes: int = 2
     """First episodes explored with uniform random actions instead of the policy."""
     seed: int = 0

@@ -25,7 +25,7 @@ import numpy as np
 from fesrl.control.pid import PidConfig, PidController, PidGains
 
 FAILED_RMSE = 1e3
-"""Fitness given to a candidate whose episode produced a non-finite error (never seen so far)."""
+"""Fitness given to a candidate whose episode produced a non-finite error."""
 
 START_GAINS: dict[str, PidGains] = {
     "vertical": PidGains(kp=0.0078, ki=0.045, kd=0.0018),
@@ -39,11 +39,9 @@ slightly different model). Cycling: de Sousa et al.'s (2016) Kp = 1.0 /(rad/s), 
 InitialState = Literal["random", "rested", "mixed"]
 INITIAL_STATES = ("random", "rested", "mixed")
 """How training episodes start. The arm's random initial states begin partly fatigued (fitness down to 0.6) and
-fatigue within a minute, so ``random`` episodes rarely show the tuner the rested arm, whose plant gain is about 2-3x
-higher (vertical, rested: the steady angle moves 1.2 deg per 0.01 of intensity at 45 deg, 3.4 deg at 65 deg). The
-test trajectories start rested; ``mixed`` shows the tuner both. Even so the tuned arm gains limit-cycle on a rested
-arm holding 50-80 deg (RMSE up to ~11 deg over 30 s): the rested phase is too short a part of 90 s episodes to
-outweigh the gain the fatigued phase rewards."""
+fatigue within a minute, so ``random`` episodes rarely show the tuner the rested arm, whose plant gain is higher. The
+test trajectories start rested; ``mixed`` shows the tuner both, though the rested phase is a short part of 90 s
+episodes against the gain the fatigued phase rewards (measurements: docs/notes.md, "PID")."""
 
 @dataclass(frozen=True)
 class TuningResult:

@@ -80,7 +80,7 @@ def strip_for_speed(spec: mujoco.MjSpec) -> None:
     """Drop what only the viewer needs: bone meshes, contacts (none occur) and static bodies (fused into parents).
 
     Inertias are explicit in the model, so the dynamics are unchanged (same muscle forces and angles to the last
-    digit); ``mj_step`` gets about 1.7x faster.
+    digit); ``mj_step`` gets faster (docs/notes.md, "Models"; ``scripts/bench_sim.py``).
     """
     for geom in list(spec.geoms):
         if geom.type == mujoco.mjtGeom.mjGEOM_MESH:
