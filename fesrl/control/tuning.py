@@ -43,6 +43,7 @@ fatigue within a minute, so ``random`` episodes rarely show the tuner the rested
 test trajectories start rested; ``mixed`` shows the tuner both, though the rested phase is a short part of 90 s
 episodes against the gain the fatigued phase rewards (measurements: docs/notes.md, "PID")."""
 
+
 @dataclass(frozen=True)
 class TuningResult:
     """Outcome of ``tune_pid``.
