@@ -20,7 +20,7 @@ from omegaconf.errors import OmegaConfBaseException
 
 from fesrl.config import ConfigError
 from fesrl.plants.hardware import HardwareError, OperatorStop
-from fesrl.termination import EXIT_TERMINATED, Terminated, raise_on_sigterm
+from fesrl.termination import EXIT_TERMINATED, Terminated, raise_on_sigterm, sigterm_raises
 
 COMMANDS = ("run", "train", "eval", "tune")
 REPORT = "report"
@@ -144,7 +144,8 @@ def hydra_entry(cfg: DictConfig) -> None:
     run_dir = Path(HydraConfig.get().runtime.output_dir)
     lock([run_dir] + ([Path(str(cfg.resume))] if cfg.resume is not None else []))  # -m jobs; held already otherwise
     try:
-        execute(cfg, run_dir)
+        with sigterm_raises():  # a launcher's job (SLURM via submitit) does not come through main()
+            execute(cfg, run_dir)
     except Terminated:  # SIGTERM, from a scheduler (SLURM preemption) or kill: like Ctrl-C, with its own code
         terminated(cfg, Path(str(cfg.resume)) if cfg.resume is not None else run_dir)
     except ConfigError as error:

@@ -45,6 +45,25 @@ def raise_on_sigterm() -> None:
     signal.signal(signal.SIGTERM, _on_sigterm)
 
 
+@contextlib.contextmanager
+def sigterm_raises() -> Iterator[None]:
+    """Inside, SIGTERM raises ``Terminated`` (main thread only); on leaving, the previous handler is back.
+
+    For a job a launcher runs without ``fesrl.cli.main`` (a submitit SLURM job, a joblib worker): submitit's own
+    handler ignores SIGTERM, so a ``scancel`` would run on until SIGKILL instead of ending cleanly.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.getsignal(signal.SIGTERM)
+    if previous is not _on_sigterm:
+        raise_on_sigterm()
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def _ours(signum: int, handler: Any) -> bool:
     return (signum == signal.SIGINT and handler is signal.default_int_handler) or handler is _on_sigterm
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import signal
+import time
 from collections.abc import Iterator
 
 import pytest
@@ -45,5 +46,19 @@ def test_deferred_leaves_a_foreign_handler_in_force() -> None:
         with deferred():
             os.kill(os.getpid(), signal.SIGTERM)
             assert calls == [signal.SIGTERM]
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def test_a_launched_job_gets_terminated_on_sigterm_and_the_launchers_handler_back() -> None:
+    """A submitit job ignores SIGTERM (its handler); inside ``sigterm_raises`` the job ends cleanly instead."""
+    from fesrl.termination import sigterm_raises as job_sigterm
+
+    previous = signal.signal(signal.SIGTERM, signal.SIG_IGN)  # what submitit's "Bypassing signal SIGTERM" amounts to
+    try:
+        with pytest.raises(Terminated), job_sigterm():
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(1.0)
+        assert signal.getsignal(signal.SIGTERM) is signal.SIG_IGN
     finally:
         signal.signal(signal.SIGTERM, previous)
