@@ -28,6 +28,25 @@ from fesrl.plants.base import Measurement, Plant
 from fesrl.stim.limits import SafetyGate, StimulationLimits, numeric_request
 
 TIME_EPSILON_S = 1e-9
+MAX_CONTROL_PERIOD_S = 1.0
+"""Longest control period in s: the tasks' dynamics (activation 0.26 s, cadence) need at least one action a second."""
+
+
+def check_control_period(control_period_s: float, timestep_s: float | None) -> None:
+    """Raise ``ValueError`` unless ``control_period_s`` is in (0, 1] s and a whole number of physics steps.
+
+    A period that is not a multiple of ``timestep_s`` (``None``: a plant without one, real hardware) would make
+    the env's time and the physics' time drift apart; a tiny one would take as many steps of the env as of physics.
+    """
+    if not 0.0 < control_period_s <= MAX_CONTROL_PERIOD_S:
+        raise ValueError(f"control_period_s={control_period_s} must be in (0, {MAX_CONTROL_PERIOD_S}] s")
+    if timestep_s is None:
+        return
+    steps = round(control_period_s / timestep_s)
+    if steps < 1 or abs(steps * timestep_s - control_period_s) > TIME_EPSILON_S:
+        raise ValueError(
+            f"control_period_s={control_period_s} must be a whole multiple of the physics step ({timestep_s} s)"
+        )
 
 
 class FesEnv(gym.Env):
@@ -37,7 +56,8 @@ class FesEnv(gym.Env):
         plant: the simulated (or real) limb.
         task: observation layout and reward.
         training_targets: random training trajectories.
-        control_period_s: time between actions in s (``env.unwrapped.dt``).
+        control_period_s: time between actions in s (``env.unwrapped.dt``), at most 1 s and, for a plant with a
+            ``timestep_s`` (MuJoCo), a whole multiple of it (``ValueError`` otherwise).
         episode_s: length of a random training episode in s (the paper's 90 s).
         limits: the safety gate's limits.
         observation_bounds: ``(low, high)`` of the observation space (wider than the normalisation ranges).
@@ -55,8 +75,7 @@ class FesEnv(gym.Env):
         limits: StimulationLimits | None = None,
         observation_bounds: tuple[tuple[float, ...], tuple[float, ...]] | None = None,
     ) -> None:
-        if not control_period_s > 0:
-            raise ValueError(f"control_period_s must be > 0, got {control_period_s}")
+        check_control_period(control_period_s, getattr(plant, "timestep_s", None))
         if not episode_s >= control_period_s:
             raise ValueError(f"episode_s must be >= control_period_s ({control_period_s}), got {episode_s}")
         self.plant = plant

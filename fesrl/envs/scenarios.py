@@ -54,6 +54,22 @@ def scenario_defaults(scenario: str) -> ScenarioDefaults:
     raise ValueError(f"unknown scenario {scenario!r}; choose one of 'vertical', 'horizontal', 'cycling'")
 
 
+def physics_timestep_s(scenario: str) -> float:
+    """The MuJoCo physics step of ``scenario``'s plant in s (its model's ``opt.timestep``), read without building
+    the plant; a control period must be a whole multiple of it (``FesEnv``)."""
+    if scenario == "cycling":
+        from fesrl.plants.cycling_model import load_cycling_model
+
+        return float(load_cycling_model().opt.timestep)
+    if scenario in ("vertical", "horizontal"):
+        import mujoco
+
+        from fesrl.plants.arm import myoelbow_path
+
+        return float(mujoco.MjSpec.from_file(myoelbow_path()).option.timestep)  # load_arm_model keeps it
+    raise ValueError(f"unknown scenario {scenario!r}; choose one of 'vertical', 'horizontal', 'cycling'")
+
+
 def with_overrides(
     person: Person,
     *,

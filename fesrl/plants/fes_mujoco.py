@@ -112,6 +112,11 @@ class FesMujocoPlant:
         self._fatigue_scale = self._fraction if physiology.fatigue_drive == "muscle" else np.ones(n_stim)
         self.time_s = 0.0
 
+    @property
+    def timestep_s(self) -> float:
+        """The MuJoCo physics step in s (``model.opt.timestep``): ``apply`` advances whole steps of it."""
+        return self._timestep_s
+
     # --- subclass hooks -------------------------------------------------------------------------------------
     def _measure_values(self) -> np.ndarray:
         raise NotImplementedError

@@ -8,6 +8,8 @@ import yaml
 from omegaconf import DictConfig, OmegaConf
 
 from fesrl.config import ConfigError, check_common
+from fesrl.envs.fes_env import check_control_period
+from fesrl.envs.scenarios import physics_timestep_s
 from fesrl.runner.controllers import controller_kind
 from fesrl.runner.evaluation import evaluation_trajectories
 from fesrl.runner.hardware_config import check_real, check_simulated_stimulator
@@ -19,6 +21,8 @@ RESUME_MUST_MATCH = ("seed", "scenario.name", "controller.name")
 def check(cfg: DictConfig) -> None:
     """Every check that can run before anything is written."""
     check_common(cfg)
+    if cfg.scenario.name != "real":
+        check_physics_step(cfg)
     if cfg.resume is not None:
         check_resume(cfg, Path(str(cfg.resume)))
     if cfg.scenario.name == "real":
@@ -27,6 +31,15 @@ def check(cfg: DictConfig) -> None:
         check_simulated_stimulator(cfg)
     controller_kind(cfg).check(cfg)
     evaluation_trajectories(cfg)
+
+
+def check_physics_step(cfg: DictConfig) -> None:
+    """``scenario.env.control_period_s`` is a whole number of the simulated plant's physics steps (2 ms)."""
+    period = float(cfg.scenario.env.control_period_s)
+    try:
+        check_control_period(period, physics_timestep_s(str(cfg.scenario.name)))
+    except ValueError as error:
+        raise ConfigError(f"scenario.env.{error}") from None
 
 
 def check_resume(cfg: DictConfig, resumed: Path) -> None:

@@ -108,6 +108,13 @@ def test_cfg_job_prints_the_config(tmp_path: Path) -> None:
         (["controller.default_gains.vertical.kp=1"], "controller.default_gains"),
         (["controller=pid", "task.trajectory=nofile.csv"], "task.trajectory=nofile.csv: no such file"),
         (["controller=pid", "person.fatigue.model=sleepy"], "fatigue.model='sleepy' is not one of"),
+        (["controller=pid", "scenario.env.control_period_s=0.003"],
+         "scenario.env.control_period_s=0.003 must be a whole multiple of the physics step (0.002 s)"),
+        (["controller=pid", "scenario.env.control_period_s=0.0001"],
+         "scenario.env.control_period_s=0.0001 must be a whole multiple of the physics step"),
+        (["controller=pid", "scenario=cycling", "scenario.env.control_period_s=0.051"],
+         "scenario.env.control_period_s=0.051 must be a whole multiple"),
+        (["controller=pid", "scenario.env.control_period_s=1.5"], "scenario.env.control_period_s=1.5 must be <= 1.0"),
     ],
 )
 def test_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path: Path, args: list[str], message: str) -> None:

@@ -123,3 +123,22 @@ def test_stimulation_change_cost_matches_the_batch_recomputation() -> None:
     plain_task = gym.make("fesrl/ArmHorizontal-v0").unwrapped.task
     plain = reward_terms(observations[1:, 0], observations[:-1, 2], actions, plain_task)["total"]
     assert np.mean(batch) < np.mean(plain)
+
+
+@pytest.mark.parametrize(
+    ("env_id", "period"),
+    [("fesrl/ArmVertical-v0", 0.003), ("fesrl/ArmVertical-v0", 0.0001), ("fesrl/Cycling-v0", 0.051),
+     ("fesrl/ArmHorizontal-v0", 1.2)],
+)  # fmt: skip
+def test_control_period_off_the_physics_step_is_refused(env_id: str, period: float) -> None:
+    with pytest.raises(ValueError, match=f"control_period_s={period} must be"):
+        gym.make(env_id, control_period_s=period)
+
+
+def test_control_period_multiple_of_the_physics_step_keeps_env_and_physics_time_together() -> None:
+    env = gym.make("fesrl/ArmVertical-v0", control_period_s=0.006, episode_s=1.0).unwrapped
+    assert env.plant.timestep_s == 0.002
+    env.reset(seed=0)
+    for _ in range(100):
+        env.step(np.zeros(1))
+    assert env.time_s == pytest.approx(0.6) and env.plant.time_s == pytest.approx(0.6)
