@@ -39,7 +39,7 @@ from omegaconf import DictConfig, OmegaConf
 from fesrl.control.base import Controller
 from fesrl.envs.fes_env import FesEnv
 from fesrl.envs.identification import ArmFit, identify_arm
-from fesrl.envs.scenarios import make_env, scenario_defaults
+from fesrl.envs.scenarios import REAL_MODEL_SCENARIO, make_env, scenario_defaults
 from fesrl.envs.tasks import arm_task
 from fesrl.logging.run_record import RunRecord, TrainingLog, write_json_atomic, write_record
 from fesrl.plants.hardware import AngleSample, HardwareError, HardwarePlant, first_line
@@ -53,7 +53,7 @@ from fesrl.runner.tuning import tune
 from fesrl.stim.limits import StimulationLimits
 from fesrl.termination import EXIT_TERMINATED, terminate
 
-MODEL_SCENARIO = "vertical"
+MODEL_SCENARIO = REAL_MODEL_SCENARIO
 """The simulated scenario a person's arm is identified as (pre-training, PID gains, test trajectories)."""
 
 # --- devices -----------------------------------------------------------------------------------------------------

@@ -13,6 +13,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -31,6 +32,69 @@ CHECKPOINT_FORMAT = "fesrl.sac_gru/1"
 
 class CheckpointError(ValueError):
     """A checkpoint that cannot be resumed here: broken file, other scenario, other channel count."""
+
+
+@dataclass(frozen=True)
+class CheckpointInfo:
+    """What a checkpoint says about itself, read without building an agent (``read_checkpoint_info``).
+
+    Attributes:
+        task: the task it was trained on (its ``name`` is the scenario's).
+        channels: its stimulation channel count.
+        config: its agent settings (``config.use_gru``: ``sac_gru``, else the ``sac_mlp`` ablation).
+        episodes_done: training episodes it holds.
+    """
+
+    task: TaskSpec
+    channels: int
+    config: SACGRUConfig
+    episodes_done: int
+
+    @property
+    def controller_name(self) -> str:
+        """The controller config that trains such a checkpoint: ``sac_gru`` or ``sac_mlp``."""
+        return "sac_gru" if self.config.use_gru else "sac_mlp"
+
+
+def _read_checkpoint(path: Path, mmap: bool = False) -> dict[str, Any]:
+    """The saved state of a checkpoint (tensors memory-mapped with ``mmap``); ``CheckpointError`` if unreadable."""
+    try:
+        state = torch.load(Path(path), map_location="cpu", weights_only=True, mmap=mmap)
+    except Exception as exc:  # any failure to read means the same to the caller
+        raise CheckpointError(f"cannot read checkpoint {path}: {type(exc).__name__}: {exc}") from exc
+    if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT:
+        raise CheckpointError(f"{path} is not a {CHECKPOINT_FORMAT} checkpoint")
+    return state
+
+
+def _checkpoint_task_and_config(path: Path, meta: object) -> tuple[TaskSpec, SACGRUConfig]:
+    try:
+        assert isinstance(meta, dict)
+        saved_task = TaskSpec(**{k: tuple(v) if isinstance(v, list) else v for k, v in meta["task"].items()})
+        config = SACGRUConfig(**meta["config"])
+    except (AssertionError, KeyError, TypeError, ValueError, AttributeError) as exc:
+        raise CheckpointError(f"checkpoint {path} has broken metadata: {exc}") from exc
+    return saved_task, config
+
+
+def read_checkpoint_info(path: Path) -> CheckpointInfo:
+    """The metadata and counters of a checkpoint written by ``SACGRUAgent.save``: cheap (tensors are
+    memory-mapped, not read), for checks before a run writes anything; ``CheckpointError`` if it is not one."""
+    try:
+        state = _read_checkpoint(path, mmap=True)
+    except CheckpointError as error:
+        if "cannot read" not in str(error):
+            raise
+        state = _read_checkpoint(path)  # not a zip-format file (mmap needs one): read it whole
+    meta = state.get("meta")
+    task, config = _checkpoint_task_and_config(path, meta)
+    try:
+        assert isinstance(meta, dict)
+        counters = state["counters"]
+        assert isinstance(counters, dict)
+        return CheckpointInfo(task, int(meta["channels"]), config, int(counters["episodes_done"]))
+    except (AssertionError, KeyError, TypeError, ValueError) as exc:
+        raise CheckpointError(f"checkpoint {path} has broken metadata: {exc}") from exc
 
 
 @dataclass(frozen=True)
@@ -324,18 +388,9 @@ class SACGRUAgent:
         Raises:
             CheckpointError: the file is missing or broken, or was written for another task or channel count.
         """
-        try:
-            state = torch.load(Path(path), map_location="cpu", weights_only=True)
-        except Exception as exc:  # any failure to read means the same to the caller
-            raise CheckpointError(f"cannot read checkpoint {path}: {type(exc).__name__}: {exc}") from exc
-        if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT:
-            raise CheckpointError(f"{path} is not a {CHECKPOINT_FORMAT} checkpoint")
-        try:
-            meta = state["meta"]
-            saved_task = TaskSpec(**{k: tuple(v) if isinstance(v, list) else v for k, v in meta["task"].items()})
-            config = SACGRUConfig(**meta["config"])
-        except (KeyError, TypeError, ValueError) as exc:
-            raise CheckpointError(f"checkpoint {path} has broken metadata: {exc}") from exc
+        state = _read_checkpoint(path)
+        meta = state.get("meta")
+        saved_task, config = _checkpoint_task_and_config(path, meta)
         if saved_task.name != expected_task.name:
             raise CheckpointError(f"checkpoint {path} is for task '{saved_task.name}', expected '{expected_task.name}'")
         if meta["obs_dim"] != len(expected_task.obs_names):

@@ -14,6 +14,9 @@ from fesrl.physiology.recruitment import Recruitment
 from fesrl.plants.person import LimbSettings, Person, resolve_person
 from fesrl.stim.limits import StimulationLimits
 
+REAL_MODEL_SCENARIO = "vertical"
+"""The simulated scenario that models a person in ``scenario=real`` (its task, plant, checkpoints and PID gains)."""
+
 KEEP = object()
 """Marks a ``with_overrides`` argument left out (``fatigue=None`` means no fatigue)."""
 
@@ -52,6 +55,11 @@ def scenario_defaults(scenario: str) -> ScenarioDefaults:
             observation_bounds=((0.0, -300.0, -20.0), (360.0, 300.0, 100.0)),
         )
     raise ValueError(f"unknown scenario {scenario!r}; choose one of 'vertical', 'horizontal', 'cycling'")
+
+
+def simulated_scenario(scenario: str) -> str:
+    """The simulated scenario behind ``scenario``: itself, or ``REAL_MODEL_SCENARIO`` for ``real``."""
+    return REAL_MODEL_SCENARIO if scenario == "real" else scenario
 
 
 def physics_timestep_s(scenario: str) -> float:

@@ -10,7 +10,7 @@ from omegaconf import DictConfig, OmegaConf
 from fesrl.config import ConfigError, require_file
 from fesrl.control.pid import PidConfig, PidController, PidFileError, PidGains
 from fesrl.envs.fes_env import FesEnv
-from fesrl.envs.scenarios import make_env
+from fesrl.envs.scenarios import make_env, simulated_scenario
 
 
 def env_kwargs(cfg: DictConfig) -> dict[str, Any]:
@@ -82,6 +82,28 @@ def load_sac(path: Path, env: FesEnv) -> Any:
         return SACGRUAgent.load(path, expected_task=env.task, expected_channels=len(env.channel_names))
     except CheckpointError as error:
         raise ConfigError(f"controller.checkpoint={path}: {str(error).splitlines()[0]}") from None
+
+
+def check_checkpoint(cfg: DictConfig, path: Path, label: str) -> Any:
+    """The ``CheckpointInfo`` of ``path``, read cheaply before anything is written; a ``ConfigError`` (starting
+    with ``label``) if it cannot be read, is for another scenario, or is of another controller than the config's
+    (a ``sac_gru`` checkpoint under ``controller=sac_mlp`` would run the GRU and be recorded as ``sac_mlp``)."""
+    from fesrl.control.sac_gru import CheckpointError, read_checkpoint_info
+
+    try:
+        info = read_checkpoint_info(path)
+    except CheckpointError as error:
+        raise ConfigError(f"{label}: {str(error).splitlines()[0]}") from None
+    scenario = simulated_scenario(str(cfg.scenario.name))
+    if info.task.name != scenario:
+        raise ConfigError(f"{label}: checkpoint is for task '{info.task.name}', expected '{scenario}'")
+    use_gru = bool(cfg.controller.agent.use_gru)
+    if info.config.use_gru != use_gru:
+        raise ConfigError(
+            f"{label}: checkpoint is a {info.controller_name} checkpoint (use_gru={str(info.config.use_gru).lower()}),"
+            f" this command has controller={cfg.controller.name} (controller.agent.use_gru={str(use_gru).lower()})"
+        )
+    return info
 
 
 def trained_pid(run_dir: Path, env: FesEnv, scenario: str) -> PidController:

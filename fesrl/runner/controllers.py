@@ -15,7 +15,7 @@ from fesrl.config import ConfigError, check_pid, check_sac, require_file
 from fesrl.control.base import Controller
 from fesrl.envs.fes_env import FesEnv
 from fesrl.logging.run_record import RunRecord
-from fesrl.runner.build import build_pid, load_sac, sac_config, trained_pid, trained_sac
+from fesrl.runner.build import build_pid, check_checkpoint, load_sac, sac_config, trained_pid, trained_sac
 from fesrl.runner.training import train_sac
 from fesrl.runner.tuning import tune
 
@@ -42,8 +42,9 @@ class ControllerKind:
 def _check_sac(cfg: DictConfig) -> None:
     check_sac(cfg)
     sac_config(cfg)
-    if cfg.command == "eval":
-        require_file(cfg, "controller.checkpoint", optional=False)
+    path = require_file(cfg, "controller.checkpoint", optional=cfg.command != "eval")
+    if path is not None:
+        check_checkpoint(cfg, path, f"controller.checkpoint={path}")
 
 
 def _build_sac(cfg: DictConfig, env: FesEnv) -> Controller:

@@ -103,6 +103,21 @@ def test_mismatched_or_broken_checkpoint_is_one_line_exit_2(tmp_path: Path) -> N
     assert result.returncode == 2 and "controller.checkpoint=None" in result.stderr
 
 
+@pytest.mark.parametrize(("trained", "used"), [("sac_gru", "sac_mlp"), ("sac_mlp", "sac_gru")])
+def test_checkpoint_of_the_other_controller_is_refused_before_anything_is_written(
+    tmp_path: Path, trained: str, used: str
+) -> None:
+    run = tmp_path / "run"
+    assert fesrl("train", f"controller={trained}", "controller.train.episodes=1", *TINY, f"hydra.run.dir={run}",
+                 cwd=tmp_path).returncode == 0  # fmt: skip
+    checkpoint = run / "checkpoints" / "latest.pt"
+    result = fesrl("eval", f"controller={used}", f"controller.checkpoint={checkpoint}", cwd=tmp_path)
+    assert result.returncode == 2, result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and f"is a {trained} checkpoint" in lines[0] and f"controller={used}" in lines[0]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]  # no outputs/
+
+
 @pytest.mark.parametrize(
     ("overrides", "expected"),
     [

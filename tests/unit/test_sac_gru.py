@@ -11,7 +11,7 @@ import torch
 
 from fesrl.control.base import Controller, Transition
 from fesrl.control.replay import FlatBuffer, flatten_episodes
-from fesrl.control.sac_gru import CheckpointError, SACGRUAgent, SACGRUConfig
+from fesrl.control.sac_gru import CheckpointError, SACGRUAgent, SACGRUConfig, read_checkpoint_info
 from fesrl.envs.tasks import arm_task, cycling_task, reward_terms
 
 torch.set_num_threads(1)
@@ -269,6 +269,28 @@ def test_load_names_the_mismatch(tmp_path: Path) -> None:
     with pytest.raises(CheckpointError, match="not a"):
         SACGRUAgent.load(other, SPEC, 1)
     assert issubclass(CheckpointError, ValueError)
+
+
+@pytest.mark.parametrize("use_gru", [True, False])
+def test_checkpoint_info_is_read_without_building_an_agent(tmp_path: Path, use_gru: bool) -> None:
+    agent = SACGRUAgent(SPEC, 1, dataclasses.replace(TINY, use_gru=use_gru))
+    train(agent, 2)
+    path = tmp_path / "agent.pt"
+    agent.save(path)
+    info = read_checkpoint_info(path)
+    assert info.task == SPEC and info.channels == 1 and info.config == agent.config and info.episodes_done == 2
+    assert info.controller_name == ("sac_gru" if use_gru else "sac_mlp")
+    broken = tmp_path / "broken.pt"
+    broken.write_bytes(path.read_bytes()[:1000])
+    with pytest.raises(CheckpointError, match="cannot read"):
+        read_checkpoint_info(broken)
+    other = tmp_path / "other.pt"
+    torch.save({"weights": torch.zeros(3)}, other)
+    with pytest.raises(CheckpointError, match="not a"):
+        read_checkpoint_info(other)
+    torch.save({"format": "fesrl.sac_gru/1", "meta": {"task": {}}}, other)
+    with pytest.raises(CheckpointError, match="broken metadata"):
+        read_checkpoint_info(other)
 
 
 def test_a_paper_sized_agent_acts_within_the_channel_range() -> None:
