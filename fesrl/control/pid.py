@@ -51,6 +51,10 @@ within each crank turn (the legs push in turn); 0.1 s keeps an unfiltered deriva
 sample-to-sample jitter (tuned Kd is ~0)."""
 
 
+DT_TOLERANCE_S = 1e-9
+"""A gains file's ``dt_s`` matches a control period within this (s)."""
+
+
 class PidFileError(ValueError):
     """A saved PID file that cannot be used (missing, broken, or for another scenario)."""
 
@@ -279,12 +283,19 @@ class PidController:
         write_atomic(path, lambda f: f.write((json.dumps(payload, indent=2) + "\n").encode()))
 
     @classmethod
-    def load(cls, path: Path, expected_scenario: str | None = None, pattern: PatternFn | None = None) -> PidController:
+    def load(
+        cls,
+        path: Path,
+        expected_scenario: str | None = None,
+        pattern: PatternFn | None = None,
+        expected_dt_s: float | None = None,
+    ) -> PidController:
         """A controller from a file written by :meth:`save`.
 
         Raises:
-            PidFileError: the file is missing or broken, or was written for another scenario than
-                ``expected_scenario``.
+            PidFileError: the file is missing or broken (a value out of range included), or was written for another
+                scenario than ``expected_scenario`` or tuned at another control period than ``expected_dt_s``
+                (within 1e-9 s): gains are per step of the period they were tuned at.
         """
         try:
             payload = json.loads(Path(path).read_text())
@@ -301,7 +312,16 @@ class PidController:
             raise PidFileError(f"PID file {path} has broken contents: {exc}") from exc
         if expected_scenario is not None and scenario != expected_scenario:
             raise PidFileError(f"PID file {path} is for scenario '{scenario}', expected '{expected_scenario}'")
-        return cls(scenario, gains, dt_s, config, pattern=pattern, pattern_lookahead_s=lookahead_s)
+        try:
+            controller = cls(scenario, gains, dt_s, config, pattern=pattern, pattern_lookahead_s=lookahead_s)
+        except ValueError as exc:
+            raise PidFileError(f"PID file {path} has broken contents: {exc}") from exc
+        if expected_dt_s is not None and not abs(dt_s - expected_dt_s) <= DT_TOLERANCE_S:
+            raise PidFileError(
+                f"PID file {path} was tuned at dt_s={dt_s} s, this run's control period is {expected_dt_s} s "
+                "(tune again at this period, or set scenario.env.control_period_s to the file's)"
+            )
+        return controller
 
     from_file = load
 

@@ -45,13 +45,29 @@ def build_pid(cfg: DictConfig, gains: PidGains | None = None) -> PidController:
     if gains is None:
         path = require_file(cfg, "controller.gains")
         if path is not None:
-            try:
-                return PidController.load(path, expected_scenario=scenario)
-            except PidFileError as error:
-                raise ConfigError(f"controller.gains={path}: {error}") from None
+            return load_gains_file(cfg, path)
         shipped = cfg.controller.default_gains[scenario]
         gains = PidGains(float(shipped.kp), float(shipped.ki), float(shipped.kd))
     return PidController(scenario, gains, dt_s=float(cfg.scenario.env.control_period_s), config=pid_config(cfg))
+
+
+def simulated_config(cfg: DictConfig) -> DictConfig:
+    """``cfg``, or for ``scenario=real`` a copy with ``scenario.name`` of the person's simulated model."""
+    if cfg.scenario.name != "real":
+        return cfg
+    model = cfg.copy()
+    OmegaConf.update(model, "scenario.name", simulated_scenario("real"))
+    return model
+
+
+def load_gains_file(cfg: DictConfig, path: Path) -> PidController:
+    """The PID of a gains file (``controller.gains``), which must be for the run's scenario and tuned at its
+    control period; a ``ConfigError`` naming the file otherwise."""
+    try:
+        return PidController.load(path, expected_scenario=str(cfg.scenario.name),
+                                  expected_dt_s=float(cfg.scenario.env.control_period_s))  # fmt: skip
+    except PidFileError as error:
+        raise ConfigError(f"controller.gains={path}: {error}") from None
 
 
 def sac_config(cfg: DictConfig) -> Any:
@@ -107,9 +123,8 @@ def check_checkpoint(cfg: DictConfig, path: Path, label: str) -> Any:
 
 
 def trained_pid(run_dir: Path, env: FesEnv, scenario: str) -> PidController:
-    """The PID a tuning left in ``run_dir`` (``pid_gains.yaml``), checked against ``scenario``."""
-    del env  # the gains file holds everything
-    return PidController.load(run_dir / "pid_gains.yaml", expected_scenario=scenario)
+    """The PID a tuning left in ``run_dir`` (``pid_gains.yaml``), checked against ``scenario`` and ``env.dt``."""
+    return PidController.load(run_dir / "pid_gains.yaml", expected_scenario=scenario, expected_dt_s=env.dt)
 
 
 def trained_sac(run_dir: Path, env: FesEnv, scenario: str) -> Any:

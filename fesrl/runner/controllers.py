@@ -15,7 +15,16 @@ from fesrl.config import ConfigError, check_pid, check_sac, require_file
 from fesrl.control.base import Controller
 from fesrl.envs.fes_env import FesEnv
 from fesrl.logging.run_record import RunRecord
-from fesrl.runner.build import build_pid, check_checkpoint, load_sac, sac_config, trained_pid, trained_sac
+from fesrl.runner.build import (
+    build_pid,
+    check_checkpoint,
+    load_gains_file,
+    load_sac,
+    sac_config,
+    simulated_config,
+    trained_pid,
+    trained_sac,
+)
 from fesrl.runner.training import train_sac
 from fesrl.runner.tuning import tune
 
@@ -47,6 +56,13 @@ def _check_sac(cfg: DictConfig) -> None:
         check_checkpoint(cfg, path, f"controller.checkpoint={path}")
 
 
+def _check_pid(cfg: DictConfig) -> None:
+    check_pid(cfg)
+    path = require_file(cfg, "controller.gains")
+    if path is not None:
+        load_gains_file(simulated_config(cfg), path)  # scenario=real: gains of the vertical model
+
+
 def _build_sac(cfg: DictConfig, env: FesEnv) -> Controller:
     path = require_file(cfg, "controller.checkpoint", optional=False)
     assert path is not None
@@ -54,7 +70,7 @@ def _build_sac(cfg: DictConfig, env: FesEnv) -> Controller:
 
 
 KINDS: dict[str, ControllerKind] = {
-    "pid": ControllerKind(learns=False, check=check_pid, build=lambda cfg, env: build_pid(cfg), prepare=tune,
+    "pid": ControllerKind(learns=False, check=_check_pid, build=lambda cfg, env: build_pid(cfg), prepare=tune,
                           trained=trained_pid),
     "sac": ControllerKind(learns=True, check=_check_sac, build=_build_sac, prepare=train_sac, trained=trained_sac),
 }  # fmt: skip

@@ -126,6 +126,34 @@ def test_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path: Path, args: l
     assert list(tmp_path.iterdir()) == []  # nothing written, not even outputs/
 
 
+@pytest.mark.parametrize(
+    ("change", "args", "message"),
+    [
+        ({"dt_s": 0.05}, [], "was tuned at dt_s=0.05 s, this run's control period is 0.1 s"),
+        ({}, ["scenario.env.control_period_s=0.05"], "was tuned at dt_s=0.1 s, this run's control period is 0.05 s"),
+        ({"scenario": "horizontal"}, [], "is for scenario 'horizontal', expected 'vertical'"),
+        ({"dt_s": -1}, [], "has broken contents: dt_s must be > 0, got -1.0"),
+        ({"dt_s": "fast"}, [], "has broken contents"),
+        ({"gains": {"kp": -1, "ki": 0, "kd": 0}}, [], "has broken contents: PID gain kp must be finite and >= 0"),
+    ],
+)
+def test_gains_file_for_another_period_or_scenario_is_refused_before_anything_is_written(
+    tmp_path: Path, change: dict[str, object], args: list[str], message: str
+) -> None:
+    from fesrl.control.pid import PidController
+
+    gains = tmp_path / "gains" / "pid_gains.yaml"
+    PidController("vertical", dt_s=0.1).save(gains)
+    gains.write_text(json.dumps({**json.loads(gains.read_text()), **change}))
+    work = tmp_path / "work"
+    work.mkdir()
+    result = fesrl("eval", "controller=pid", f"controller.gains={gains}", *args, cwd=work)
+    assert result.returncode == 2, (result.stdout, result.stderr)
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and f"controller.gains={gains}: " in lines[0] and message in lines[0], result.stderr
+    assert list(work.iterdir()) == []
+
+
 def test_unknown_command(tmp_path: Path) -> None:
     result = fesrl("fly", cwd=tmp_path)
     assert result.returncode == 2 and "unknown command 'fly'" in result.stderr

@@ -195,6 +195,19 @@ def test_load_rejects_other_scenarios_and_broken_files(tmp_path):
         PidController.load(tmp_path / "missing.json")
 
 
+def test_load_rejects_another_control_period_and_out_of_range_values(tmp_path):
+    path = tmp_path / "pid.json"
+    PidController("vertical", dt_s=0.1).save(path)
+    assert PidController.load(path, expected_dt_s=0.1 + 1e-12).dt_s == 0.1
+    with pytest.raises(PidFileError, match=r"tuned at dt_s=0\.1 s, this run.s control period is 0\.05 s"):
+        PidController.load(path, expected_dt_s=0.05)
+    for key, value, message in [("dt_s", -1, "dt_s must be > 0"), ("scenario", "moon", "unknown scenario")]:
+        path.write_text(json.dumps({**json.loads(path.read_text()), key: value}))
+        with pytest.raises(PidFileError, match=f"broken contents: {message}"):
+            PidController.load(path)
+        PidController("vertical", dt_s=0.1).save(path)
+
+
 def test_reset_forgets_the_integral():
     controller = PidController("vertical", PidGains(kp=0.0, ki=0.1, kd=0.0))
     obs = np.array([40.0, 0.0, 50.0])
