@@ -43,6 +43,14 @@ def require_number(
     return value
 
 
+def require_bool(cfg: DictConfig, key: str) -> bool:
+    """The boolean at ``key`` (``true``/``false`` on the command line; not a string, not a number)."""
+    value = _get(cfg, key)
+    if not isinstance(value, bool):
+        raise ConfigError(f"{key}={value!r} must be true or false")
+    return value
+
+
 def require_choice(cfg: DictConfig, key: str, choices: tuple[Any, ...]) -> Any:
     """The value at ``key``, one of ``choices``."""
     value = _get(cfg, key)
@@ -67,6 +75,7 @@ def require_file(cfg: DictConfig, key: str, optional: bool = True) -> Path | Non
 def check_common(cfg: DictConfig) -> None:
     """Checks every command needs: seed, scenario env settings, stimulator limits, task trajectory."""
     require_number(cfg, "seed", low=0, integer=True)
+    require_bool(cfg, "progress")
     check_person(cfg)
     require_number(cfg, "scenario.env.control_period_s", low=0.0, low_open=True, high=1.0)
     require_number(cfg, "scenario.env.episode_s", low=0.0, low_open=True)

@@ -114,6 +114,8 @@ def test_cfg_job_prints_the_config(tmp_path: Path) -> None:
          "scenario.env.control_period_s=0.0001 must be a whole multiple of the physics step"),
         (["controller=pid", "scenario=cycling", "scenario.env.control_period_s=0.051"],
          "scenario.env.control_period_s=0.051 must be a whole multiple"),
+        (["progress=maybe"], "progress='maybe' must be true or false"),
+        (["progress=1"], "progress=1 must be true or false"),
         (["controller=pid", "scenario.env.control_period_s=1.5"], "scenario.env.control_period_s=1.5 must be <= 1.0"),
     ],
 )
