@@ -18,7 +18,7 @@ from hydra.errors import HydraException, MissingConfigException
 from omegaconf import DictConfig
 from omegaconf.errors import OmegaConfBaseException
 
-from fesrl.config import ConfigError
+from fesrl.config import ConfigError, NothingToDo
 from fesrl.plants.hardware import HardwareError, OperatorStop
 from fesrl.termination import EXIT_TERMINATED, Terminated, raise_on_sigterm, sigterm_raises
 
@@ -87,6 +87,14 @@ def precheck(command: str, overrides: list[str]) -> None:
         fail(message)
     except ConfigError as error:
         fail(str(error))
+    except NothingToDo as note:
+        nothing_to_do(note)
+
+
+def nothing_to_do(note: NothingToDo) -> None:
+    """One line on stderr for a command that would change nothing, and exit code 0 (nothing was written)."""
+    print(f"fesrl: {note}", file=sys.stderr)
+    raise SystemExit(0)
 
 
 def run_dirs(command: str, overrides: list[str]) -> tuple[Path, Path | None]:
@@ -150,6 +158,8 @@ def hydra_entry(cfg: DictConfig) -> None:
         terminated(cfg, Path(str(cfg.resume)) if cfg.resume is not None else run_dir)
     except ConfigError as error:
         fail(str(error))
+    except NothingToDo as note:  # a -m job (no precheck): its .hydra/ is written, its resumed directory untouched
+        nothing_to_do(note)
     except OperatorStop as error:  # a key on the terminal: stimulation is off, logs are closed
         print(f"fesrl: {error}", file=sys.stderr)
         raise SystemExit(130) from None

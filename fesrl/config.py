@@ -13,6 +13,11 @@ class ConfigError(ValueError):
     """A user error in the config or the command line: printed as one line, exit code 2."""
 
 
+class NothingToDo(Exception):
+    """A command that would not change anything (``fesrl train resume=<dir>`` of a finished training): printed as one
+    line, exit code 0, nothing written."""
+
+
 def _get(cfg: DictConfig, key: str) -> Any:
     return OmegaConf.select(cfg, key, throw_on_missing=False)
 

@@ -2,35 +2,47 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
+from typing import Any
 
 import yaml
 from omegaconf import DictConfig, OmegaConf
 
-from fesrl.config import ConfigError, check_common
+from fesrl.config import ConfigError, NothingToDo, check_common
 from fesrl.envs.fes_env import check_control_period
 from fesrl.envs.scenarios import physics_timestep_s, simulated_scenario
-from fesrl.runner.build import check_checkpoint
+from fesrl.runner.build import check_checkpoint, sac_config
 from fesrl.runner.controllers import controller_kind
 from fesrl.runner.evaluation import evaluation_trajectories
 from fesrl.runner.hardware_config import check_real, check_simulated_stimulator
 
 RESUME_MUST_MATCH = ("seed", "scenario.name", "controller.name")
 """Settings a resumed run must share with the run it continues (the seed fixes the training trajectories)."""
+RESUME_FIXED_GROUPS = ("scenario.env",)
+"""Groups of ``config.yaml`` whose every value a resumed run must keep: the episodes it trains on (length, control
+period, reward). The agent's settings (``controller.agent.*``) are compared with the checkpoint's own: it is built
+from those, so a new value would be ignored."""
 
 
 def check(cfg: DictConfig) -> None:
     """Every check that can run before anything is written."""
     check_common(cfg)
     check_physics_step(cfg)
-    if cfg.resume is not None:
-        check_resume(cfg, Path(str(cfg.resume)))
+    resumed = None if cfg.resume is None else check_resume(cfg, Path(str(cfg.resume)))
     if cfg.scenario.name == "real":
         check_real(cfg)
     else:
         check_simulated_stimulator(cfg)
     controller_kind(cfg).check(cfg)
     evaluation_trajectories(cfg)
+    episodes = int(cfg.controller.train.episodes) if cfg.controller.get("train") is not None else None
+    if resumed is not None and cfg.command == "train" and cfg.scenario.name != "real" and episodes is not None:
+        if resumed.episodes_done >= episodes:
+            raise NothingToDo(
+                f"resume={cfg.resume}: nothing left to do: its checkpoint has {resumed.episodes_done} training "
+                f"episode(s), controller.train.episodes={episodes}; raise controller.train.episodes to train on"
+            )
 
 
 def check_physics_step(cfg: DictConfig) -> None:
@@ -43,9 +55,10 @@ def check_physics_step(cfg: DictConfig) -> None:
         raise ConfigError(f"scenario.env.{error}") from None
 
 
-def check_resume(cfg: DictConfig, resumed: Path) -> None:
+def check_resume(cfg: DictConfig, resumed: Path) -> Any:
     """``resume=<run dir>``: a SAC run with a checkpoint of this controller and scenario, continued by ``train`` or
-    ``run`` with the same seed."""
+    ``run`` with the same seed, episode settings (``RESUME_FIXED_GROUPS``) and agent settings; returns the
+    checkpoint's ``CheckpointInfo``."""
     if cfg.command not in ("train", "run"):
         raise ConfigError(f"resume={resumed}: only `fesrl train` and `fesrl run` continue a run, not {cfg.command}")
     checkpoint = resumed / "checkpoints" / "latest.pt"
@@ -61,4 +74,30 @@ def check_resume(cfg: DictConfig, resumed: Path) -> None:
             raise ConfigError(f"resume={resumed} ran with {key}={before}, this command has {key}={now}")
     if not controller_kind(cfg).learns:
         raise ConfigError(f"resume={resumed}: controller={cfg.controller.name} is tuned, not trained; resume a SAC run")
-    check_checkpoint(cfg, checkpoint, f"resume={resumed}")
+    for group in RESUME_FIXED_GROUPS if previous is not None else ():
+        before_group, now_group = OmegaConf.select(previous, group), OmegaConf.select(cfg, group)
+        if not isinstance(before_group, DictConfig) or not isinstance(now_group, DictConfig):
+            continue
+        before_values = OmegaConf.to_container(before_group, resolve=True)
+        now_values = OmegaConf.to_container(now_group, resolve=True)
+        assert isinstance(before_values, dict) and isinstance(now_values, dict)
+        for name in sorted(set(before_values) & set(now_values)):
+            refuse_change(resumed, f"{group}.{name}", before_values[name], now_values[name])
+    info = check_checkpoint(cfg, checkpoint, f"resume={resumed}")
+    saved, now_config = dataclasses.asdict(info.config), dataclasses.asdict(sac_config(cfg))
+    for name in sorted(set(saved) & set(now_config)):
+        refuse_change(resumed, "seed" if name == "seed" else f"controller.agent.{name}", saved[name], now_config[name],
+                      " (the checkpoint's agent and optimisers keep theirs)")  # fmt: skip
+    return info
+
+
+def refuse_change(resumed: Path, key: str, before: Any, now: Any, why: str = "") -> None:
+    """``ConfigError`` if a setting of the resumed run changed (numbers compared as numbers, lists as tuples)."""
+
+    def plain(value: Any) -> Any:
+        if isinstance(value, list | tuple):
+            return tuple(plain(v) for v in value)
+        return float(value) if isinstance(value, int | float) and not isinstance(value, bool) else value
+
+    if plain(before) != plain(now):
+        raise ConfigError(f"resume={resumed} ran with {key}={before}, this command has {key}={now}{why}")

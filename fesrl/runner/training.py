@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -32,6 +33,10 @@ def train_sac(cfg: DictConfig, run_dir: Path) -> RunRecord:
         agent = load_sac(run_dir / "checkpoints" / "latest.pt", env)
         previous = read_record(run_dir).train
         history = [] if previous is None else previous.history[: agent.episodes_done]
+        if agent.episodes_done >= int(cfg.controller.train.episodes):  # fesrl run: evaluates again
+            done, wanted = agent.episodes_done, cfg.controller.train.episodes
+            message = f"training already complete ({done} episode(s), controller.train.episodes={wanted})"
+            print(f"fesrl: resume={run_dir}: {message}; evaluating only", file=sys.stderr)
     else:
         agent = new_sac(cfg, env)
     started = time.perf_counter()

@@ -103,6 +103,30 @@ def test_mismatched_or_broken_checkpoint_is_one_line_exit_2(tmp_path: Path) -> N
     assert result.returncode == 2 and "controller.checkpoint=None" in result.stderr
 
 
+def test_resume_says_when_nothing_is_left_and_refuses_settings_the_checkpoint_ignores(tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    assert fesrl("train", "controller.train.episodes=1", *TINY, f"hydra.run.dir={run}", cwd=tmp_path).returncode == 0
+    before = {p: p.stat().st_mtime_ns for p in run.rglob("*")}
+    work = tmp_path / "work"
+    work.mkdir()
+    result = fesrl("train", "controller.train.episodes=1", *TINY, f"resume={run}", cwd=work)
+    assert result.returncode == 0, result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and "nothing left to do: its checkpoint has 1 training episode(s)" in lines[0], lines
+    for changed, message in [
+        (["controller.agent.lr=0.001"], "with controller.agent.lr=0.0003, this command has controller.agent.lr=0.001"),
+        (["scenario.env.episode_s=6"], "ran with scenario.env.episode_s=4, this command has scenario.env.episode_s=6"),
+        (["controller.agent.hidden_sizes=[64,64]"], "controller.agent.hidden_sizes=(32, 32), this command has"),
+        (["controller=sac_mlp"], "ran with controller.name=sac_gru, this command has controller.name=sac_mlp"),
+    ]:
+        result = fesrl("train", "controller.train.episodes=2", *TINY, *changed, f"resume={run}", cwd=work)
+        assert result.returncode == 2, result.stderr
+        lines = result.stderr.strip().splitlines()
+        assert len(lines) == 1 and message in lines[0], lines
+    assert list(work.iterdir()) == []
+    assert {p: p.stat().st_mtime_ns for p in run.rglob("*")} == before  # the resumed run untouched
+
+
 @pytest.mark.parametrize(("trained", "used"), [("sac_gru", "sac_mlp"), ("sac_mlp", "sac_gru")])
 def test_checkpoint_of_the_other_controller_is_refused_before_anything_is_written(
     tmp_path: Path, trained: str, used: str
