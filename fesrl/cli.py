@@ -114,6 +114,16 @@ def run_dirs(command: str, overrides: list[str]) -> tuple[Path, Path | None]:
     return run_dir, None if cfg.resume is None else Path(os.path.abspath(str(cfg.resume)))
 
 
+def resumed_run_dir(overrides: list[str]) -> Path | None:
+    """The ``resume=`` directory of ``overrides`` if it is a run directory (it has a lock file), else ``None``."""
+    for override in overrides:
+        key, _, value = override.partition("=")
+        if key.lstrip("+") == "resume" and value.strip("'\"") not in ("", "null", "None"):
+            path = Path(os.path.abspath(value.strip("'\"")))
+            return path if (path / ".fesrl.lock").is_file() else None
+    return None
+
+
 def pin_run_dir(overrides: list[str], run_dir: Path) -> list[str]:
     """``overrides`` with ``hydra.run.dir`` set to ``run_dir``, so that Hydra uses the directory that was locked
     (its default name has the time in seconds, which may tick between two resolutions)."""
@@ -201,6 +211,9 @@ def start(command: str, rest: list[str]) -> None:
     overrides, flags = split_arguments(rest)
     multirun = any(a in ("-m", "--multirun") for a in flags)
     if not multirun and not any(a in HYDRA_FLAGS_WITHOUT_CHECK for a in flags):
+        running = resumed_run_dir(overrides)
+        if running is not None:  # a resume of a run still going on is refused before its checkpoint is even read
+            lock([running])
         precheck(command, overrides)
         run_dir, resumed = run_dirs(command, overrides)
         lock([run_dir] + ([resumed] if resumed is not None else []))  # before Hydra writes .hydra/ and its log

@@ -106,7 +106,10 @@ def test_mismatched_or_broken_checkpoint_is_one_line_exit_2(tmp_path: Path) -> N
 def test_resume_says_when_nothing_is_left_and_refuses_settings_the_checkpoint_ignores(tmp_path: Path) -> None:
     run = tmp_path / "run"
     assert fesrl("train", "controller.train.episodes=1", *TINY, f"hydra.run.dir={run}", cwd=tmp_path).returncode == 0
-    before = {p: p.stat().st_mtime_ns for p in run.rglob("*")}
+    def files() -> dict[Path, int]:  # the lock file records who holds the run directory: every resume takes it
+        return {p: p.stat().st_mtime_ns for p in run.rglob("*") if p.name != ".fesrl.lock"}
+
+    before = files()
     work = tmp_path / "work"
     work.mkdir()
     result = fesrl("train", "controller.train.episodes=1", *TINY, f"resume={run}", cwd=work)
@@ -124,7 +127,7 @@ def test_resume_says_when_nothing_is_left_and_refuses_settings_the_checkpoint_ig
         lines = result.stderr.strip().splitlines()
         assert len(lines) == 1 and message in lines[0], lines
     assert list(work.iterdir()) == []
-    assert {p: p.stat().st_mtime_ns for p in run.rglob("*")} == before  # the resumed run untouched
+    assert files() == before  # the resumed run untouched
 
 
 @pytest.mark.parametrize(("trained", "used"), [("sac_gru", "sac_mlp"), ("sac_mlp", "sac_gru")])
