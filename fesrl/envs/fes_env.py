@@ -137,7 +137,8 @@ class FesEnv(gym.Env):
         return self._observation(measurement, target), self._info(measurement, zero, zero, None, target)
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        applied = self.gate.apply(action, self.dt)
+        requested = numeric_request(action, len(self.channel_names))  # parsed once: for the gate and for the log
+        applied = self.gate.apply(requested, self.dt)  # None (not numeric) gives zero stimulation
         measurement = self.plant.apply(applied, self.dt)
         self._step_index += 1
         self.time_s = self._step_index * self.dt
@@ -150,9 +151,8 @@ class FesEnv(gym.Env):
         )
         self._previous_applied = applied
         truncated = self._steps_left <= 0
-        requested = numeric_request(action, len(applied))  # for the log: NaN where the action was not numeric
-        requested = np.full(len(applied), np.nan) if requested is None else requested
-        info = self._info(measurement, requested, applied, terms, target)
+        logged = np.full(len(applied), np.nan) if requested is None else requested  # NaN: the action was not numeric
+        info = self._info(measurement, logged, applied, terms, target)
         return obs, float(terms["total"]), False, truncated, info
 
     def close(self) -> None:
