@@ -118,11 +118,6 @@ class ThreeCompartmentParams:
                 raise ValueError(f"3cc {name} must be > 0, got {getattr(self, name)}")
 
 
-ELBOW_FLEXOR_3CC = ThreeCompartmentParams(fatigue_rate=0.01703, recovery_rate=0.00494, rest_recovery_factor=4.68)
-ELBOW_EXTENSOR_3CC = ThreeCompartmentParams(fatigue_rate=0.01559, recovery_rate=0.00125, rest_recovery_factor=25.52)
-KNEE_EXTENSOR_3CC = ThreeCompartmentParams(fatigue_rate=0.00825, recovery_rate=0.00076, rest_recovery_factor=14.85)
-
-
 def three_compartment_derivatives(
     active: np.ndarray,
     resting: np.ndarray,
