@@ -66,9 +66,9 @@ def physics_timestep_s(scenario: str) -> float:
     """The MuJoCo physics step of ``scenario``'s plant in s (its model's ``opt.timestep``), read without building
     the plant; a control period must be a whole multiple of it (``FesEnv``)."""
     if scenario == "cycling":
-        from fesrl.plants.cycling_model import load_cycling_model
+        from fesrl.plants.cycling_model import DEFAULT_TIMESTEP_S
 
-        return float(load_cycling_model().opt.timestep)
+        return DEFAULT_TIMESTEP_S  # what load_cycling_model compiles the model with
     if scenario in ("vertical", "horizontal"):
         import mujoco
 
