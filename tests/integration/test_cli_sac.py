@@ -149,13 +149,14 @@ def test_checkpoint_of_the_other_controller_is_refused_before_anything_is_writte
     ("overrides", "expected"),
     [
         (["scenario=vertical"], (False, False, None, None, True)),
-        (["scenario=cycling"], (True, True, 16, "cycling_selection", False)),
-        (["scenario=cycling", "controller=sac_mlp"], (True, True, 16, "cycling_selection", False)),
+        (["scenario=cycling"], (True, True, 16, None, False)),
+        (["scenario=cycling", "controller=sac_mlp"], (True, True, 16, None, False)),
         (["scenario=cycling", "controller.agent.error_input=false", "controller.agent.her=true"],
-         (True, False, 16, "cycling_selection", True)),
-        (["scenario=cycling", "controller.agent.action_pattern=null"], (True, True, 16, None, False)),
+         (True, False, 16, None, True)),
+        (["scenario=cycling", "controller.agent.action_pattern=cycling_selection"],
+         (True, True, 16, "cycling_selection", False)),
         (["scenario=vertical", "controller.agent.her=false"], (False, False, None, None, False)),
-        (["scenario=cycling", "controller.agent.her=true"], (True, True, 16, "cycling_selection", True)),
+        (["scenario=cycling", "controller.agent.her=true"], (True, True, 16, None, True)),
     ],
 )  # fmt: skip
 def test_scenario_agent_block_sets_the_defaults_and_the_command_line_wins(

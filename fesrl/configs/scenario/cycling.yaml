@@ -9,7 +9,8 @@ env:
   stimulation_change_weight: 2.0  # reward cost on mean|a[t]-a[t-1]|; 0 is the paper's reward (the env's default)
 test_trajectories: [cadence_steps]
 agent:                       # SAC settings this scenario needs (controller.agent.* reads them; the CLI still wins)
-  action_pattern: cycling_selection  # the PID's crank-angle muscle windows mask the policy (the same prior knowledge)
+  action_pattern: null       # the policy learns its own muscle selection (the paper's claim); cycling_selection masks
+                             # it with the PID's crank-angle windows (the PID's prior knowledge, an option)
   her: false                 # one-step hindsight copies always "reach" their target for free: they biased the
                              # policy to under-stimulate (docs/notes.md)
   observation_input: true    # the policy sees the crank angle and cadence, not only the GRU state
