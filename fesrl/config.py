@@ -116,6 +116,7 @@ def check_pid(cfg: DictConfig) -> None:
     require_number(cfg, "controller.tune.episode_s", low=0.0, low_open=True)
     require_number(cfg, "controller.tune.sigma0", low=0.0, low_open=True)
     require_number(cfg, "controller.tune.workers", low=1, integer=True)
+    require_number(cfg, "controller.tune.tv_weight", low=0.0)
     if _get(cfg, "controller.tune.start_gains") is not None:
         for gain in ("kp", "ki", "kd"):
             require_number(cfg, f"controller.tune.start_gains.{gain}", low=0.0, low_open=True)

@@ -5,6 +5,11 @@ the start, as in docs/reference/measured.md). The fitness of a candidate is the 
 over ``episodes_per_eval`` random training episodes, fatigue on, drawn from a fixed set of seeds shared by every
 candidate (common random numbers): the fitness is a deterministic function of the gains, so one seed gives one
 result whatever the worker count. Episodes run in worker processes, each holding one env per scenario.
+
+With ``tv_weight > 0`` each episode's fitness adds a stimulation-change penalty in the same terms as SAC's reward
+(``fesrl.envs.tasks``, ``change_weight * mean|a[t] - a[t-1]|`` per step against ``|error| / error_scale``):
+``RMSE + tv_weight * error_scale * TV / (T * C)`` (TV summed over the T steps and C channels), so the PID's
+RMSE-vs-TV front is swept with the same weights as SAC's (``fesrl report``'s "Paper claims").
 """
 
 from __future__ import annotations
@@ -50,8 +55,10 @@ class TuningResult:
 
     Attributes:
         gains: the best gains found.
-        best_rmse: their fitness, mean RMSE over the training episodes (deg or RPM).
+        best_rmse: their fitness, mean RMSE over the training episodes (deg or RPM), plus the stimulation-change
+            penalty when ``tv_weight > 0``.
         initial_rmse: fitness of the starting gains.
+        tv_weight: the penalty's weight (0: RMSE alone).
         history: one entry per evaluation, in order: ``{"evaluation", "generation", "kp", "ki", "kd", "rmse"}``
             (generation 0 is the starting guess).
         wall_s: wall-clock time of the search (s).
@@ -68,6 +75,7 @@ class TuningResult:
     evaluations: int
     episode_seeds: tuple[int, ...]
     episode_rested: tuple[bool, ...]
+    tv_weight: float = 0.0
 
 
 # --- fitness, run in worker processes -----------------------------------------------------------------------------
@@ -90,15 +98,28 @@ def training_episode_options(env: Any, seed: int, rested: bool) -> dict[str, Any
     return {"trajectory": random_trajectory(np.random.default_rng(seed), base.training_targets, base.episode_s)}
 
 
-def episode_rmse(
+def change_penalty(stimulation: np.ndarray, tv_weight: float, error_scale: float) -> float:
+    """``tv_weight * error_scale * TV / (T * C)`` (deg or RPM) of applied intensities ``(T, C)``: SAC's reward cost
+    on stimulation change (``fesrl.envs.tasks.reward_terms``) expressed in tracking-error units; 0 when ``tv_weight``
+    is 0."""
+    if tv_weight == 0.0:
+        return 0.0
+    stim = np.asarray(stimulation, dtype=np.float64).reshape(len(stimulation), -1)
+    previous = np.vstack([np.zeros((1, stim.shape[1])), stim[:-1]])  # the first step changes from 0, as in the env
+    return float(tv_weight * error_scale * np.abs(stim - previous).sum() / stim.size)
+
+
+def episode_fitness(
     scenario: str,
     env_kwargs: dict[str, Any],
     gains: tuple[float, float, float],
     config: PidConfig,
     seed: int,
     rested: bool = False,
+    tv_weight: float = 0.0,
 ) -> float:
-    """RMSE (deg or RPM) of one random training episode of ``scenario`` seeded ``seed`` under a PID of ``gains``.
+    """Fitness (deg or RPM) of one random training episode of ``scenario`` seeded ``seed`` under a PID of
+    ``gains``: its RMSE, plus ``change_penalty`` when ``tv_weight > 0`` (``error_scale`` from ``env_kwargs``).
 
     ``rested``: start the way the test trajectories do (rested muscles, the default initial state) instead of the
     env's random initial state; the random trajectory is then drawn here from ``seed`` with the env's settings.
@@ -112,7 +133,9 @@ def episode_rmse(
         _WORKER_ENVS[key] = make_env(scenario, **env_kwargs)
     env = _WORKER_ENVS[key]
     controller = PidController(scenario, PidGains.from_array(gains), dt_s=env.unwrapped.dt, config=config)
-    value = run_episode(env, controller, seed=seed, options=training_episode_options(env, seed, rested)).rmse
+    episode = run_episode(env, controller, seed=seed, options=training_episode_options(env, seed, rested))
+    error_scale = float(env_kwargs.get("error_scale", env.unwrapped.task.error_scale))
+    value = episode.rmse + change_penalty(episode.stimulation, tv_weight, error_scale)
     return value if math.isfinite(value) else FAILED_RMSE
 
 
@@ -124,17 +147,19 @@ def _fitness(
     candidates: list[np.ndarray],
     seeds: tuple[int, ...],
     rested: tuple[bool, ...],
+    tv_weight: float = 0.0,
 ) -> list[float]:
-    """Mean episode RMSE of each candidate (gains, not logs); episodes in the pool, or here if ``executor`` is None."""
+    """Mean episode fitness of each candidate (gains, not logs); episodes in the pool, or here if ``executor`` is
+    None."""
     jobs = [
-        (scenario, env_kwargs, tuple(float(g) for g in c), config, s, r)
+        (scenario, env_kwargs, tuple(float(g) for g in c), config, s, r, tv_weight)
         for c in candidates
         for s, r in zip(seeds, rested, strict=True)
     ]
     if executor is None:
-        values = [episode_rmse(*job) for job in jobs]
+        values = [episode_fitness(*job) for job in jobs]
     else:
-        values = list(executor.map(episode_rmse, *zip(*jobs, strict=True)))
+        values = list(executor.map(episode_fitness, *zip(*jobs, strict=True)))
     per_candidate = np.asarray(values, dtype=np.float64).reshape(len(candidates), len(seeds))
     return [float(v) for v in per_candidate.mean(axis=1)]
 
@@ -179,6 +204,7 @@ def tune_pid(
     config: PidConfig | None = None,
     initial_state: InitialState = "mixed",
     output_dir: str | None = None,
+    tv_weight: float = 0.0,
 ) -> TuningResult:
     """Tune the PID gains of ``scenario`` with CMA-ES in ``log10`` gain space.
 
@@ -205,6 +231,8 @@ def tune_pid(
             muscles), ``rested`` (rested muscles, default state: how the test trajectories start) or ``mixed``
             (alternating, random first). A fixed-gain PID meets both; see ``INITIAL_STATES``.
         output_dir: where cma may write its logs (``outcmaes`` files); ``None`` writes none.
+        tv_weight: weight of the stimulation-change penalty added to each episode's RMSE (``change_penalty``);
+            0: RMSE alone.
 
     Returns:
         the best gains and the search's record.
@@ -215,6 +243,8 @@ def tune_pid(
         raise ValueError(f"unknown scenario {scenario!r}; choose one of {', '.join(START_GAINS)}")
     if budget_evaluations < 2:
         raise ValueError(f"budget_evaluations must be >= 2 (the start and one candidate), got {budget_evaluations}")
+    if not (math.isfinite(tv_weight) and tv_weight >= 0.0):
+        raise ValueError(f"tv_weight must be a finite number >= 0, got {tv_weight}")
     if episodes_per_eval < 1 or workers < 1:
         raise ValueError(f"episodes_per_eval and workers must be >= 1, got {episodes_per_eval} and {workers}")
     env_kwargs = {**(env_kwargs or {}), "episode_s": float(episode_s)}
@@ -245,7 +275,7 @@ def tune_pid(
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # cma warns about a missing matplotlib and about bounds handling
             es = cma.CMAEvolutionStrategy(list(x0), sigma0, options)
-        initial_rmse = _fitness(executor, scenario, env_kwargs, config, [10.0**x0], seeds, rested)[0]
+        initial_rmse = _fitness(executor, scenario, env_kwargs, config, [10.0**x0], seeds, rested, tv_weight)[0]
         history = [_record(0, 0, 10.0**x0, initial_rmse)]
         best_x, best_rmse = 10.0**x0, initial_rmse
         generation = 0
@@ -253,7 +283,7 @@ def tune_pid(
             generation += 1
             log_candidates = es.ask()
             gains = [10.0 ** np.asarray(x) for x in log_candidates]
-            values = _fitness(executor, scenario, env_kwargs, config, gains, seeds, rested)
+            values = _fitness(executor, scenario, env_kwargs, config, gains, seeds, rested, tv_weight)
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 es.tell(log_candidates, values)
@@ -280,6 +310,7 @@ def tune_pid(
         evaluations=len(history),
         episode_seeds=seeds,
         episode_rested=rested,
+        tv_weight=tv_weight,
     )
 
 

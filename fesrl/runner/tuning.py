@@ -39,6 +39,7 @@ def tune(cfg: DictConfig, run_dir: Path, env_overrides: dict[str, Any] | None = 
         log10_bounds=((float(tune.log10_gain_bounds.low),) * 3, (float(tune.log10_gain_bounds.high),) * 3),
         config=pid_config(cfg),
         output_dir=str(run_dir),
+        tv_weight=float(tune.tv_weight),
     )
     controller = build_pid(cfg, result.gains)
     controller.save(run_dir / "pid_gains.yaml")
@@ -52,11 +53,13 @@ def tune(cfg: DictConfig, run_dir: Path, env_overrides: dict[str, Any] | None = 
             seed=seed, options=training_episode_options(tune_env, seed, rested),
         )  # fmt: skip
     outcome = {"gains": {"kp": result.gains.kp, "ki": result.gains.ki, "kd": result.gains.kd},
-               "best_rmse": result.best_rmse, "initial_rmse": result.initial_rmse, "wall_s": result.wall_s,
+               "best_rmse": result.best_rmse, "initial_rmse": result.initial_rmse, "tv_weight": result.tv_weight,
+               "wall_s": result.wall_s,
                "evaluations": result.evaluations, "history": result.history}  # fmt: skip
     record = RunRecord("tune", cfg.scenario.name, "pid", int(cfg.seed), tune=outcome)
     write_record(run_dir, record)
     gains = result.gains
-    print(f"tuned gains kp={gains.kp:.4g} ki={gains.ki:.4g} kd={gains.kd:.4g}: mean RMSE {result.best_rmse:.2f} "
+    fitness = "mean RMSE" if result.tv_weight == 0 else f"mean RMSE + TV penalty (tv_weight {result.tv_weight:g})"
+    print(f"tuned gains kp={gains.kp:.4g} ki={gains.ki:.4g} kd={gains.kd:.4g}: {fitness} {result.best_rmse:.2f} "
           f"(from {result.initial_rmse:.2f}) in {result.wall_s:.0f} s -> {run_dir / 'pid_gains.yaml'}")  # fmt: skip
     return record

@@ -7,7 +7,7 @@ import pytest
 
 from fesrl.control.pid import PidController, PidGains
 from fesrl.control.rollout import run_episode
-from fesrl.control.tuning import tune_pid
+from fesrl.control.tuning import change_penalty, episode_fitness, tune_pid
 from fesrl.envs.scenarios import make_env
 from fesrl.measures import rmse
 
@@ -64,9 +64,29 @@ def test_hand_set_pid_holds_a_constant_vertical_target():
         ({"budget_evaluations": 1}, "budget_evaluations"),
         ({"workers": 0}, "workers"),
         ({"initial_state": "tired"}, "initial_state"),
+        ({"tv_weight": -1.0}, "tv_weight"),
+        ({"tv_weight": float("nan")}, "tv_weight"),
     ],
 )
 def test_tune_pid_rejects_bad_arguments(kwargs, message):
     with pytest.raises(ValueError, match=message):
         budget = {"budget_evaluations": 8, "episodes_per_eval": 1, "episode_s": 1.0}
         tune_pid(**{"scenario": "vertical", **budget, **SEARCH, **kwargs})
+
+
+def test_change_penalty_is_sacs_change_cost_in_error_units():
+    stimulation = np.array([[0.5, 0.0], [0.5, 0.2], [0.1, 0.2]])  # changes: 0.5 + 0.2 (first step from 0), 0.4
+    assert change_penalty(stimulation, 0.0, 2.0) == 0.0
+    assert change_penalty(stimulation, 3.0, 2.0) == pytest.approx(3.0 * 2.0 * (0.5 + 0.2 + 0.4) / 6)
+
+
+def test_a_tv_weight_adds_the_episode_change_penalty_to_its_rmse():
+    gains, config = (0.01, 0.04, 0.002), PidController("vertical", PidGains(0.01, 0.04, 0.002), 0.1).config
+    kwargs = {"episode_s": 10.0}
+    plain = episode_fitness("vertical", kwargs, gains, config, seed=3)
+    penalised = episode_fitness("vertical", kwargs, gains, config, seed=3, tv_weight=8.0)
+    env = make_env("vertical", episode_s=10.0)
+    episode = run_episode(env, PidController("vertical", PidGains(*gains), dt_s=0.1, config=config), seed=3)
+    assert plain == pytest.approx(episode.rmse)
+    assert penalised == pytest.approx(episode.rmse + change_penalty(episode.stimulation, 8.0, 2.0))
+    assert penalised > plain

@@ -75,6 +75,7 @@ def test_every_combination_composes_and_is_checked(scenario: str, controller: st
         (["command=eval", "controller=sac_gru"], "controller.checkpoint=None must be a file path"),
         (["command=eval", "controller=sac_mlp", "scenario=cycling"], "controller.checkpoint=None must be a file path"),
         (["command=tune", "controller=pid", "scenario=real", "stimulator=rehastim2"], "scenario=real: `fesrl train"),
+        (["command=tune", "controller=pid", "controller.tune.tv_weight=-1"], "controller.tune.tv_weight=-1"),
     ],
 )
 def test_command_specific_refusals(overrides: list[str], refusal: str) -> None:
@@ -86,3 +87,19 @@ def test_command_specific_refusals(overrides: list[str], refusal: str) -> None:
 @pytest.mark.parametrize("command", ["run", "train", "tune", "eval"])
 def test_the_pid_passes_the_check_for_every_command(command: str) -> None:
     check(composed([f"command={command}", "controller=pid"]))
+
+
+@pytest.mark.parametrize("scenario", ["vertical", "horizontal", "cycling"])
+def test_paper_exact_is_the_papers_reward_and_de_sousas_cycling_gains(scenario: str) -> None:
+    from fesrl.runner.build import build_pid
+
+    cfg = composed([f"scenario={scenario}", "controller=pid", "profile=paper_exact", "command=eval"])
+    check(cfg)
+    assert cfg.scenario.env.stimulation_change_weight == 0.0
+    gains = build_pid(cfg).gains
+    if scenario == "cycling":  # Kp = 1.0 /(rad/s), Ki = 0.45 /rad in RPM (1 RPM = 2 pi / 60 rad/s)
+        assert (gains.kp, gains.ki, gains.kd) == pytest.approx((2 * 3.14159265 / 60, 0.45 * 2 * 3.14159265 / 60, 0.0),
+                                                               rel=1e-4)  # fmt: skip
+    else:  # the arm keeps the shipped CMA-ES-tuned gains (the paper tuned its arm PID the same way)
+        shipped = composed([f"scenario={scenario}", "controller=pid"]).controller.default_gains[scenario]
+        assert (gains.kp, gains.ki, gains.kd) == (shipped.kp, shipped.ki, shipped.kd)
