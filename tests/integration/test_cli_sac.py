@@ -157,6 +157,8 @@ def test_checkpoint_of_the_other_controller_is_refused_before_anything_is_writte
          (True, True, 16, "cycling_selection", False)),
         (["scenario=vertical", "controller.agent.her=false"], (False, False, None, None, False)),
         (["scenario=cycling", "controller.agent.her=true"], (True, True, 16, None, True)),
+        (["scenario=cycling", "profile=paper_exact"], (False, False, 16, None, True)),
+        (["scenario=horizontal", "profile=paper_exact"], (False, False, None, None, True)),
     ],
 )  # fmt: skip
 def test_scenario_agent_block_sets_the_defaults_and_the_command_line_wins(
