@@ -24,6 +24,7 @@ __all__ = [
     "episode_metrics",
     "error_split",
     "final_force_percent",
+    "first_last_rmse",
     "group_force_percent",
     "hold_segments",
     "mae",
@@ -49,6 +50,9 @@ SLOW_ERROR_WINDOW_S = 1.5
 """Window of the centred moving average that splits the tracking error into a slow part and a ripple (s): one
 crank revolution at 40 RPM, the middle of the cycling test's 30-45 RPM; for the arm, well above its ~0.3 s
 response time."""
+FATIGUE_WINDOW_S = 60.0
+"""Window (s) of ``first_last_rmse``: tracking in the first and the last minute of a test, fresh and tired muscles
+(the paper's claim that RL "maintains control performance over long periods")."""
 SETTLING_MIN_S = 1.0
 """A step counts as settled only if it then stays in the band for at least this long (s) before the hold ends: a
 limit cycle that happens to cross the band on the hold's last samples has not settled."""
@@ -192,6 +196,29 @@ def error_split(measured: np.ndarray, target: np.ndarray, window_samples: int) -
     return float(np.sqrt(np.mean(slow**2))), float(np.sqrt(np.mean((error - slow) ** 2)))
 
 
+def first_last_rmse(
+    time_s: np.ndarray, measured: np.ndarray, target: np.ndarray, window_s: float = FATIGUE_WINDOW_S
+) -> tuple[float, float] | None:
+    """RMSE (unit) over the first ``window_s`` and over the last ``window_s`` of an episode; None when it is
+    shorter than two windows (they would overlap).
+
+    Args:
+        time_s: sample times (s), ``(T,)``, increasing.
+        measured: tracked quantity, ``(T,)``.
+        target: its target, ``(T,)``.
+        window_s: window length (s), > 0.
+    """
+    if window_s <= 0:
+        raise ValueError(f"window_s must be > 0, got {window_s}")
+    time_s = np.asarray(time_s, dtype=np.float64)
+    if len(time_s) < 2 or time_s[-1] - time_s[0] < 2 * window_s - _TIME_TOLERANCE_S:
+        return None
+    first = time_s < time_s[0] + window_s - _TIME_TOLERANCE_S  # the same number of samples as the last window
+    last = time_s > time_s[-1] - window_s + _TIME_TOLERANCE_S
+    measured, target = np.asarray(measured), np.asarray(target)
+    return rmse(measured[first], target[first]), rmse(measured[last], target[last])
+
+
 def _channels(stimulation: np.ndarray) -> np.ndarray:
     return np.asarray(stimulation, dtype=np.float64).reshape(len(stimulation), -1)
 
@@ -258,7 +285,9 @@ def episode_metrics(
     With ``time_s``: ``settling_time_mean_s``, ``settling_time_max_s`` (over target steps; an unsettled step counts
     with its hold's duration, see ``settling_times``; None when the target never steps), ``unsettled_steps``, and
     the error split at ``SLOW_ERROR_WINDOW_S`` (``error_split``): ``slow_error_rms`` and ``ripple_rms``, with
-    ``mean_error`` (signed, measured - target).
+    ``mean_error`` (signed, measured - target); for episodes of two ``FATIGUE_WINDOW_S`` or more,
+    ``rmse_first_minute``, ``rmse_last_minute`` and their ratio ``last_first_rmse_ratio`` (``first_last_rmse``;
+    None when the first minute is exact).
     With ``dt_s``: ``stimulation_energy`` (intensity^2 s). With ``force_percent`` ``(T, C)``:
     ``final_force_percent`` by channel.
 
@@ -291,6 +320,10 @@ def episode_metrics(
         window = max(1, round(SLOW_ERROR_WINDOW_S / period_s))
         metrics["slow_error_rms"], metrics["ripple_rms"] = error_split(measured, target, window)
         metrics["mean_error"] = float(np.mean(np.subtract(measured, target, dtype=np.float64)))
+        split = first_last_rmse(time_s, measured, target)
+        if split is not None:
+            metrics["rmse_first_minute"], metrics["rmse_last_minute"] = split
+            metrics["last_first_rmse_ratio"] = split[1] / split[0] if split[0] > 0 else None
     if dt_s is not None:
         metrics["stimulation_energy"] = stimulation_energy(stimulation, dt_s)
     if force_percent is not None:

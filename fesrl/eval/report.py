@@ -15,7 +15,6 @@ import json
 import math
 import os
 import platform
-import re
 from collections import defaultdict
 from collections.abc import Sequence
 from pathlib import Path
@@ -24,10 +23,13 @@ import numpy as np
 
 from fesrl.atomic_io import write_atomic
 from fesrl.config import ConfigError
+from fesrl.eval.claims import fatigue_ratio
+from fesrl.eval.claims_report import claims_section
+from fesrl.eval.markdown import fmt, fmt_mean_std, fmt_p, safe_name
 from fesrl.eval.metrics import OVERSHOOT_COUNT_THRESHOLD, SLOW_ERROR_WINDOW_S, group_force_percent, rmse
 from fesrl.eval.plots import TrackingPanel, comparison_figure, training_curves_figure
 from fesrl.eval.runs import PID_SHIPPED, PID_TUNED, Collection, Evaluation
-from fesrl.eval.stats import mean_std, paired_test
+from fesrl.eval.stats import paired_test
 from fesrl.runs import load
 
 METRIC_ROWS: tuple[tuple[str, str, str], ...] = (
@@ -51,27 +53,6 @@ PID_NOTE = (
     f"`fesrl run` on the same seed and trajectories (or by `fesrl eval controller=pid`). `{PID_TUNED}`: gains tuned "
     "by CMA-ES with the run's own seed (`fesrl run controller=pid`). Tests pair runs by (scenario, trajectory, seed)."
 )
-
-
-def fmt(value: float | None) -> str:
-    """A number in 3 significant digits (integers beyond 1000 in full), ``n/a`` for None or NaN."""
-    if value is None or not math.isfinite(value):
-        return "n/a" if value is None or math.isnan(value) else str(value)
-    return f"{value:.0f}" if abs(value) >= 1000 else f"{value:.3g}"
-
-
-def fmt_p(p: float) -> str:
-    """A p value, ``n/a`` when undefined."""
-    return "n/a" if math.isnan(p) else ("<1e-4" if p < 1e-4 else f"{p:.3g}")
-
-
-def fmt_mean_std(values: Sequence[float], unit: str = "", with_n: bool = True) -> str:
-    """``mean +- std unit (n=k)``; the std is left out for a single value, everything for none."""
-    if not values:
-        return "n/a"
-    mean, std = mean_std(values)
-    text = fmt(mean) if len(values) < 2 else f"{fmt(mean)} +- {fmt(std)}"
-    return text + (f" {unit}" if unit else "") + (f" (n={len(values)})" if with_n else "")
 
 
 def controller_order(labels: Sequence[str]) -> list[str]:
@@ -216,11 +197,6 @@ def comparison_from_logs(
     return comparison_figure(path, panels, title=title, unit=unit, channel_names=channels), problems
 
 
-def safe_name(text: str) -> str:
-    """``text`` with every character outside ``[A-Za-z0-9_.-]`` replaced by ``_`` (file names)."""
-    return re.sub(r"[^A-Za-z0-9_.-]", "_", text)
-
-
 def figure_seed(by_controller: dict[str, list[Evaluation]]) -> int | None:
     """The lowest seed evaluated for every controller, else None."""
     common = set.intersection(*({e.seed for e in evals} for evals in by_controller.values()))
@@ -268,26 +244,27 @@ def training_section(scenario: str, collection: Collection, out_dir: Path) -> li
 
 
 def summary_table(groups: dict[tuple[str, str], dict[str, list[Evaluation]]]) -> list[str]:
-    """Markdown summary: RMSE and stimulation TV per controller, and the paired-t p of each RL-PID pair."""
-    labels = controller_order(list({c for by in groups.values() for c in by}))
-    pair_names = [(rl, pid) for rl in labels for pid in (PID_SHIPPED, PID_TUNED) if pid in labels
-                  and rl not in (PID_SHIPPED, PID_TUNED)]  # fmt: skip
-    header = ["scenario / trajectory"] + [f"{c} {m}" for c in labels for m in ("RMSE", "TV")]
-    header += [f"{rl} vs {pid}: p (t / Wilcoxon)" for rl, pid in pair_names]
+    """Markdown summary, one row per (trajectory, controller): RMSE, stimulation TV, max overshoot, last-minute /
+    first-minute RMSE, and the paired-t / Wilcoxon p of the RMSE against each PID source (RL controllers only)."""
+    pids = [pid for pid in (PID_SHIPPED, PID_TUNED) if any(pid in by for by in groups.values())]
+    header = ["scenario / trajectory", "controller", "RMSE", "stimulation TV", "max overshoot",
+              "last / first minute RMSE", *[f"RMSE vs {pid}: p (t / Wilcoxon)" for pid in pids]]  # fmt: skip
     lines = ["| " + " | ".join(header) + " |", "|---" * len(header) + "|"]
     for (scenario, trajectory), by in sorted(groups.items()):
         unit = str(next(iter(by.values()))[0].metrics.get("unit", ""))
-        cells = [f"{scenario} `{trajectory}`"]
-        for label in labels:
-            evals = by.get(label, [])
-            tv = numbers(evals, "stimulation_total_variation")
-            cells += [fmt_mean_std(numbers(evals, "rmse"), unit), fmt_mean_std(tv, with_n=False)]
         pairs = {(rl, pid): (a, b) for rl, pid, a, b in rmse_pairs(by)}
-        for pair in pair_names:
-            a, b = pairs.get(pair, ([], []))
-            test = paired_test(a, b) if len(a) >= 2 else None
-            cells.append("n/a" if test is None else f"{fmt_p(test.p_t)} / {fmt_p(test.p_wilcoxon)}")
-        lines.append("| " + " | ".join(cells) + " |")
+        for label in controller_order(list(by)):
+            evals = by[label]
+            ratios = [r for r in map(fatigue_ratio, evals) if r is not None]
+            cells = [f"{scenario} `{trajectory}`", label, fmt_mean_std(numbers(evals, "rmse"), unit),
+                     fmt_mean_std(numbers(evals, "stimulation_total_variation"), with_n=False),
+                     fmt_mean_std(numbers(evals, "max_overshoot"), with_n=False),
+                     fmt_mean_std(ratios, with_n=False)]  # fmt: skip
+            for pid in pids:
+                a, b = pairs.get((label, pid), ([], []))
+                test = paired_test(a, b) if len(a) >= 2 else None
+                cells.append("n/a" if test is None else f"{fmt_p(test.p_t)} / {fmt_p(test.p_wilcoxon)}")
+            lines.append("| " + " | ".join(cells) + " |")
     return lines
 
 
@@ -332,7 +309,7 @@ def write_report(paths: Sequence[Path], out_dir: Path, command: str = "fesrl rep
     lines += ["", f"{len(runs)} evaluated runs; {len(collection.skipped)} skipped (listed at the end). "
               f"Mean wall time per run: {', '.join(walls) or 'n/a'}.", "",
               "Values are mean +- sample standard deviation over seeds. " + PID_NOTE, "",
-              "## Summary", "", *summary_table(groups), ""]  # fmt: skip
+              "## Summary", "", *summary_table(groups), "", *claims_section(groups, out_dir)]  # fmt: skip
     for scenario in sorted({s for s, _ in groups}):
         lines += [f"## {scenario}", "", *training_section(scenario, collection, out_dir)]
         for (s, trajectory), by in sorted(groups.items()):

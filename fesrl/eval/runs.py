@@ -7,6 +7,9 @@ unreadable becomes a ``Skipped`` entry naming the path and the reason, never an 
 Controller labels: an RL run's own name (``sac_gru``, ``sac_mlp``); ``pid (shipped)`` for the shipped gains (the
 baseline every RL ``fesrl run`` evaluates, or ``fesrl eval controller=pid`` without a gains file); ``pid (tuned)``
 for gains tuned by CMA-ES (``fesrl run controller=pid``, or ``eval`` with ``controller.gains=<file>``).
+A run made with other settings than the defaults carries them in brackets, from its command-line overrides of
+``VARIANT_KEYS`` (``variant``): ``sac_gru [stimulation_change_weight=8.0]``, ``pid (tuned) [tv_weight=2.0]``, ``sac_gru
+[paper_exact]``; the shipped PID each RL run evaluates keeps its plain label (its settings do not change).
 """
 
 from __future__ import annotations
@@ -15,7 +18,7 @@ import itertools
 import math
 import re
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -29,6 +32,14 @@ PID_TUNED = "pid (tuned)"
 SKIP_DIRS = frozenset({".submitit", ".hydra", "baseline_pid", "episodes", "figures", "checkpoints"})
 """Directory names never searched for runs: submitit's job files, Hydra's copies, a run's own outputs."""
 JOB_DIR = re.compile(r"^(\d+)_")
+VARIANT_KEYS = frozenset({
+    "scenario.env.stimulation_change_weight", "scenario.env.error_scale", "scenario.env.crank_load_nm_s_rad",
+    "controller.agent.her", "controller.agent.action_pattern", "controller.agent.observation_input",
+    "controller.agent.error_input", "controller.agent.target_entropy_per_channel", "controller.agent.use_gru",
+    "controller.tune.tv_weight", "controller.derivative_filter_s", "person", "profile",
+})  # fmt: skip
+"""Overridden settings that make a run a variant of its controller (``variant``), with every ``person.*`` key.
+Budgets, trajectories and seeds are not: a run with a smaller budget is the same controller, trained less."""
 LAUNCHER_OVERRIDES = ("hydra/launcher=", "hydra.launcher.")
 """Hydra overrides of a sweep shown with its command (the sweep directory is shown apart)."""
 
@@ -42,6 +53,7 @@ class Evaluation:
         metrics: that trajectory's entry of ``metrics.json`` (``rmse``, ``unit``, ...).
         mcap: the evaluation episode's log (may be missing).
         run_dir: the run it came from.
+        config: the run's resolved config (``config.yaml``; empty when unreadable).
     """
 
     scenario: str
@@ -51,6 +63,7 @@ class Evaluation:
     metrics: dict[str, Any]
     mcap: Path
     run_dir: Path
+    config: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
 
     @property
     def key(self) -> tuple[str, str, str, int]:
@@ -110,6 +123,30 @@ def _config(run_dir: Path) -> dict[str, Any]:
     return config if isinstance(config, dict) else {}
 
 
+def variant(run_dir: Path) -> str:
+    """How a run's settings differ from the defaults, from its Hydra overrides of ``VARIANT_KEYS``: ``key=value`` by
+    the key's last part (``stimulation_change_weight=8.0``), a profile by its name, comma-separated; "" for none
+    (or no overrides file). ``profile=quick`` (the default) is left out."""
+    try:
+        overrides = yaml.safe_load((run_dir / ".hydra" / "overrides.yaml").read_text())
+    except (OSError, yaml.YAMLError):
+        return ""
+    parts = []
+    for override in overrides if isinstance(overrides, list) else []:
+        key, _, value = str(override).lstrip("+").partition("=")
+        if not (key in VARIANT_KEYS or key.startswith("person.")) or str(override) == "profile=quick":
+            continue
+        parts.append(value if key == "profile" else f"{key.rsplit('.', 1)[-1]}={value}")
+    return ", ".join(parts)
+
+
+def run_label(controller: str, command: str, config: dict[str, Any], run_dir: Path) -> str:
+    """A run's controller label (module docstring): its name, or the PID's source, and its ``variant``."""
+    label = pid_label(command, config) if controller == "pid" else controller
+    differs = variant(run_dir)
+    return f"{label} [{differs}]" if differs else label
+
+
 def pid_label(command: str, config: dict[str, Any]) -> str:
     """``pid (tuned)`` for a run that tuned its gains or loaded a gains file, else ``pid (shipped)``."""
     gains = (config.get("controller") or {}).get("gains")
@@ -126,7 +163,10 @@ def read_run(run_dir: Path) -> tuple[list[Evaluation], TrainingCurve | None, flo
     curve = training_curve(record, run_dir)
     if not record.eval:
         raise RunError(f"no evaluation results (command={command}; an unfinished run, or train/tune only)", curve)
-    label = pid_label(command, _config(run_dir)) if controller == "pid" else controller
+    config = _config(run_dir)
+    label = run_label(controller, command, config, run_dir)
+    if curve is not None:
+        curve = replace(curve, controller=label)
     sources = [(label, record.eval, run_dir)]
     if record.baseline_pid is not None:
         sources.append((PID_SHIPPED, record.baseline_pid, run_dir / "baseline_pid"))
@@ -136,7 +176,7 @@ def read_run(run_dir: Path) -> tuple[list[Evaluation], TrainingCurve | None, flo
             if not isinstance(values, dict) or not isinstance(values.get("rmse"), int | float):
                 raise RunError(f"metrics.json: {name} on {trajectory} has no numeric rmse")
             mcap = log_dir / "episodes" / f"eval_{trajectory}.mcap"
-            evaluations.append(Evaluation(scenario, str(trajectory), name, seed, values, mcap, run_dir))
+            evaluations.append(Evaluation(scenario, str(trajectory), name, seed, values, mcap, run_dir, config))
     return evaluations, curve, record.wall_s
 
 
@@ -241,7 +281,7 @@ def collect(paths: Sequence[Path]) -> Collection:
     """Read every run in or under ``paths`` (run or multirun directories), skipping and naming the bad ones.
 
     When two runs give the same (scenario, trajectory, controller, seed), the later path wins and the other is
-    named in ``notes``.
+    named in ``notes`` if their RMSEs differ (the shipped PID evaluated again by each RL run of a sweep does not).
     """
     collection = Collection()
     chosen: dict[tuple[str, str, str, int], Evaluation] = {}
@@ -258,7 +298,7 @@ def collect(paths: Sequence[Path]) -> Collection:
                 collection.unevaluated.append(error.curve)
             continue
         for evaluation in evaluations:
-            if evaluation.key in chosen:
+            if evaluation.key in chosen and chosen[evaluation.key].metrics.get("rmse") != evaluation.metrics["rmse"]:
                 old = chosen[evaluation.key].run_dir
                 collection.notes.append(f"{'/'.join(map(str, evaluation.key))}: {run_dir} replaces {old}")
             chosen[evaluation.key] = evaluation

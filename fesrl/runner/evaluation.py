@@ -11,6 +11,7 @@ from omegaconf import DictConfig
 
 from fesrl.config import ConfigError, require_file, trajectory_from_csv
 from fesrl.control.base import Controller
+from fesrl.control.rollout import EpisodeResult
 from fesrl.envs.fes_env import FesEnv
 from fesrl.eval.metrics import episode_metrics
 from fesrl.eval.plots import tracking_figure
@@ -75,9 +76,23 @@ def evaluate_trajectory(
         channel_names=env.channel_names,
         fitness_percent=force_percent,
     )
+    if "crank_angle_deg" in env.task.obs_names:
+        pattern_figure(run_dir / "figures" / f"muscle_pattern_{name}.png", episode, env,
+                       title=f"{label} on cycling/{name}: mean intensity against crank angle")  # fmt: skip
     rmse, overshoot, tv = metrics["rmse"], metrics["max_overshoot"], metrics["stimulation_total_variation"]
     print(f"eval {label} {name}: RMSE {rmse:.2f} {env.task.unit}, overshoot {overshoot:.2f}, stim TV {tv:.2f}")
     return metrics
+
+
+def pattern_figure(path: Path, episode: EpisodeResult, env: FesEnv, *, title: str) -> Path:
+    """The cycling muscle pattern of one evaluation episode (``fesrl.eval.claim_figures.muscle_pattern_figure``):
+    its applied intensity against the crank angle of its observations."""
+    from fesrl.eval.claim_figures import muscle_pattern_figure
+    from fesrl.eval.muscle_pattern import crank_angle_profile
+
+    angle = episode.observations[1:, env.task.obs_names.index("crank_angle_deg")]  # after each step
+    centres, profile = crank_angle_profile(angle, episode.stimulation)
+    return muscle_pattern_figure(path, centres, {"this run": profile[None]}, title=title)
 
 
 def _cell(value: Any, width: int) -> str:

@@ -47,6 +47,19 @@ def test_eval_writes_config_metrics_mcap_and_figure(tmp_path: Path, short_csv: P
     assert (run_dir / "figures" / "eval_short.png").stat().st_size > 10_000
 
 
+def test_paper_exact_cycling_pid_eval_has_de_sousas_gains_and_a_muscle_pattern_figure(tmp_path: Path) -> None:
+    csv = tmp_path / "cadence.csv"
+    csv.write_text("time_s,target\n0,35\n6,35\n")
+    run_dir = tmp_path / "run"
+    result = fesrl("eval", "controller=pid", "scenario=cycling", "profile=paper_exact", f"task.trajectory={csv}",
+                   f"hydra.run.dir={run_dir}", "progress=false", cwd=tmp_path)  # fmt: skip
+    assert result.returncode == 0, result.stderr[-2000:]
+    config = yaml.safe_load((run_dir / "config.yaml").read_text())
+    assert config["controller"]["default_gains"]["cycling"] == {"kp": 0.10472, "ki": 0.047124, "kd": 0.0}
+    assert (run_dir / "figures" / "muscle_pattern_cadence.png").stat().st_size > 10_000
+    assert (run_dir / "figures" / "muscle_pattern_cadence.svg").is_file()
+
+
 def test_tune_then_eval_with_the_tuned_gains_file(tmp_path: Path, short_csv: Path) -> None:
     tune_dir = tmp_path / "tune"
     result = fesrl(

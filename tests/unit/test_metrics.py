@@ -141,3 +141,20 @@ def test_error_split_separates_an_offset_from_a_ripple_of_one_window() -> None:
     summary = episode_metrics(measured, target, np.zeros((2000, 1)), time_s=t * 0.075)  # 1.5 s = 20 samples
     assert (summary["slow_error_rms"], summary["ripple_rms"]) == (slow, ripple)
     assert summary["mean_error"] == pytest.approx(-3.0, abs=0.01)
+
+
+def test_first_and_last_minute_rmse_and_their_ratio() -> None:
+    from fesrl.eval.metrics import first_last_rmse
+
+    time_s = np.arange(1, 1801) * 0.1  # a 3-minute test at 10 Hz, samples after each step
+    target = np.full_like(time_s, 50.0)
+    measured = target + np.where(time_s <= 60.0, 1.0, 0.0) + np.where(time_s > 120.0, 3.0, 0.0)
+    assert first_last_rmse(time_s, measured, target) == pytest.approx((1.0, 3.0))
+    metrics = episode_metrics(measured, target, np.zeros((1800, 1)), time_s=time_s)
+    assert (metrics["rmse_first_minute"], metrics["rmse_last_minute"]) == pytest.approx((1.0, 3.0))
+    assert metrics["last_first_rmse_ratio"] == pytest.approx(3.0)
+    assert first_last_rmse(time_s[:1000], measured[:1000], target[:1000]) is None  # 100 s: the minutes would overlap
+    assert "rmse_first_minute" not in episode_metrics(measured[:1000], target[:1000], np.zeros((1000, 1)),
+                                                      time_s=time_s[:1000])  # fmt: skip
+    with pytest.raises(ValueError, match="window_s"):
+        first_last_rmse(time_s, measured, target, window_s=0.0)

@@ -106,10 +106,15 @@ def test_report_tables_paired_tests_and_figures(runs: Path, tmp_path: Path) -> N
     assert "| sac_gru - pid (shipped) | 3 | " in text and f"| {fmt_p(test.p_t)} | " in text
     assert f"| {fmt_p(test.p_wilcoxon)} |" in text
     assert test.p_wilcoxon == pytest.approx(0.25)  # every difference negative: 2 of the 8 sign patterns as extreme
-    assert "| sac_gru - pid (tuned) | 1 | " in text and text.count("n/a | n/a | n/a | n/a |") == 1  # n < 2
-    summary = next(line for line in text.splitlines() if line.startswith("| vertical `ramp` |"))
-    assert summary.startswith(f"| vertical `ramp` | {fmt_mean_std(sac, 'deg')} |")
+    single = [line for line in text.splitlines() if line.startswith("| sac_gru - pid (tuned) | 1 | ")]
+    assert len(single) == 1 and single[0].endswith("| n/a | n/a | n/a | n/a |")  # n < 2: no test
+    summary = next(line for line in text.splitlines() if line.startswith("| vertical `ramp` | sac_gru |"))
+    assert summary.startswith(f"| vertical `ramp` | sac_gru | {fmt_mean_std(sac, 'deg')} |")
     assert summary.endswith(f"| {fmt_p(test.p_t)} / {fmt_p(test.p_wilcoxon)} | n/a |")
+    assert "| vertical `ramp` | pid (tuned) | 0.3 deg (n=1) |" in text
+    assert "## Paper claims" in text and "| RL RMSE within the PID's | vertical `ramp` |" in text
+    assert text.count("**not measured**") == 3  # one tuned-PID seed: nothing to pair ...
+    assert "**does not hold** | no SAC-GRU point reaches the tuned PID's RMSE 0.3 |" in text  # ... but SAC's RMSE
     for name in ("training_vertical", "tracking_vertical_ramp"):
         assert f"figures/{name}.png" in text
         assert (out / "figures" / f"{name}.png").stat().st_size > 10_000
