@@ -210,6 +210,9 @@ def start(command: str, rest: list[str]) -> None:
     """Check the overrides, then run ``command`` through Hydra."""
     overrides, flags = split_arguments(rest)
     multirun = any(a in ("-m", "--multirun") for a in flags)
+    if multirun and not any(a in HYDRA_FLAGS_WITHOUT_CHECK for a in flags):
+        for job in sweep_jobs(overrides):  # every job checked before the sweep writes anything
+            precheck(command, job)
     if not multirun and not any(a in HYDRA_FLAGS_WITHOUT_CHECK for a in flags):
         running = resumed_run_dir(overrides)
         if running is not None:  # a resume of a run still going on is refused before its checkpoint is even read
@@ -221,6 +224,22 @@ def start(command: str, rest: list[str]) -> None:
     # Hydra's argparse wants the overrides in one contiguous run.
     sys.argv = [f"fesrl {command}", *overrides, f"command={command}", f"hydra.job.name={command}", *flags]
     hydra_entry()
+
+
+def sweep_jobs(overrides: list[str]) -> list[list[str]]:
+    """The overrides of each job of a ``-m`` sweep (``fesrl.eval.runs.expand_sweep``); a sweep Hydra's parser
+    rejects is one line and exit 2; a range or interval sweep is left to Hydra unchecked (no jobs)."""
+    from hydra.errors import OverrideParseException
+
+    from fesrl.eval.runs import expand_sweep
+
+    try:
+        return expand_sweep(overrides)
+    except OverrideParseException as error:
+        fail(str(error).strip().splitlines()[0])
+    except ValueError:  # range()/interval(): the basic sweeper expands them itself
+        return []
+    return []
 
 
 def report(args: list[str]) -> None:

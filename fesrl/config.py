@@ -8,6 +8,8 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
+from fesrl.envs.trajectories import MAX_TRAJECTORY_S
+
 
 class ConfigError(ValueError):
     """A user error in the config or the command line: printed as one line, exit code 2."""
@@ -83,9 +85,10 @@ def check_common(cfg: DictConfig) -> None:
     require_bool(cfg, "progress")
     check_person(cfg)
     require_number(cfg, "scenario.env.control_period_s", low=0.0, low_open=True, high=1.0)
-    require_number(cfg, "scenario.env.episode_s", low=0.0, low_open=True)
+    require_number(cfg, "scenario.env.episode_s", low=0.0, low_open=True, high=MAX_TRAJECTORY_S)
     require_number(cfg, "scenario.env.error_scale", low=0.0, low_open=True)
     require_number(cfg, "scenario.env.stimulation_change_weight", low=0.0)
+    require_number(cfg, "scenario.env.crank_load_nm_s_rad", low=0.0, optional=True)  # cycling only
     require_number(cfg, "stimulator.max_intensity", low=0.0, low_open=True, high=1.0)
     require_number(cfg, "stimulator.max_slew_per_s", low=0.0, low_open=True, optional=True)
     require_file(cfg, "task.trajectory")
@@ -134,20 +137,30 @@ def check_sac(cfg: DictConfig) -> None:
     require_file(cfg, "controller.checkpoint")
 
 
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
 def trajectory_from_csv(path: Path) -> Any:
-    """Read a ``time_s,target`` CSV (header row optional) as an ``(N, 2)`` array; raises ``ConfigError``."""
+    """Read a ``time_s,target`` CSV as an ``(N, 2)`` array; raises ``ConfigError``. The header row is optional
+    (``numpy.savetxt`` writes none) and a UTF-8 byte-order mark is accepted; the values are checked by
+    ``fesrl.envs.trajectories.validate_trajectory`` when the scenario's target range is known (``check_trajectory``)."""
     import numpy as np
 
     try:
-        text = path.read_text()
+        text = path.read_text(encoding="utf-8-sig")
         rows = [line for line in text.splitlines() if line.strip()]
-        if rows and not rows[0].split(",")[0].strip().lstrip("-").replace(".", "", 1).isdigit():
+        if rows and not _is_number(rows[0].split(",")[0].strip()):
             header = [c.strip() for c in rows[0].split(",")]
             if header[:2] != ["time_s", "target"]:
                 raise ConfigError(f"task.trajectory={path}: header must be 'time_s,target', got {rows[0]!r}")
             rows = rows[1:]
-        return np.array([[float(c) for c in row.split(",")[:2]] for row in rows])
-    except (OSError, ValueError, IndexError) as error:
+        return np.array([[float(c) for c in row.split(",")[:2]] for row in rows]).reshape(len(rows), -1)
+    except (OSError, ValueError, IndexError, UnicodeDecodeError) as error:
         if isinstance(error, ConfigError):
             raise
         raise ConfigError(f"task.trajectory={path}: cannot read as time_s,target CSV ({error})") from None

@@ -158,6 +158,16 @@ class SACGRUConfig:
     """Seed of the agent's own generators (initial weights, exploration, sampling)."""
 
     def __post_init__(self) -> None:
+        for name in ("lr", "alpha_lr", "gru_lr", "initial_alpha"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int | float) or not np.isfinite(value) or value <= 0:
+                raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+        if self.action_pattern is not None:
+            from fesrl.control.action_pattern import ACTION_PATTERNS
+
+            if self.action_pattern not in ACTION_PATTERNS:
+                raise ValueError(f"unknown action_pattern {self.action_pattern!r}; choose one of "
+                                 f"{', '.join(ACTION_PATTERNS)} or null")  # fmt: skip
         positive = ("batch_size", "buffer_capacity_steps", "gru_hidden", "gru_bptt_steps", "gru_batch_episodes")
         for name in positive:
             if getattr(self, name) <= 0:

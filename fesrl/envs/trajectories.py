@@ -11,13 +11,19 @@ from dataclasses import dataclass
 
 import numpy as np
 
+MAX_TRAJECTORY_S = 3600.0
+"""Longest trajectory (and training episode) accepted (s): an hour, ten times the paper's longest test; a longer one
+would allocate its per-step targets and logs for nothing a session could run."""
+
 
 class TrajectoryError(ValueError):
     """A trajectory that cannot be used (bad shape, non-finite values, non-increasing times)."""
 
 
 def validate_trajectory(points: object, low: float = -np.inf, high: float = np.inf) -> np.ndarray:
-    """Check a user trajectory and return it as float64 ``(N, 2)``; raises ``TrajectoryError`` naming the problem."""
+    """Check a user trajectory and return it as float64 ``(N, 2)``; raises ``TrajectoryError`` naming the problem:
+    shape, NaN or inf, a first time other than 0, times not strictly increasing, longer than ``MAX_TRAJECTORY_S``,
+    a target outside ``[low, high]``."""
     try:
         array = np.asarray(points, dtype=np.float64)
     except (TypeError, ValueError) as error:
@@ -32,6 +38,8 @@ def validate_trajectory(points: object, low: float = -np.inf, high: float = np.i
     if np.any(np.diff(times) <= 0):
         bad = int(np.argmax(np.diff(times) <= 0)) + 1
         raise TrajectoryError(f"trajectory times must increase strictly; row {bad} has time_s = {times[bad]}")
+    if times[-1] > MAX_TRAJECTORY_S:
+        raise TrajectoryError(f"trajectory lasts {times[-1]} s, more than the {MAX_TRAJECTORY_S:g} s allowed")
     if np.any(targets < low) or np.any(targets > high):
         raise TrajectoryError(f"trajectory targets must lie in [{low}, {high}], got [{targets.min()}, {targets.max()}]")
     return array

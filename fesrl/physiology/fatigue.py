@@ -49,8 +49,9 @@ class RienerParams:
     def __post_init__(self) -> None:
         if not 0.0 <= self.mu_min < 1.0:
             raise ValueError(f"riener mu_min must be in [0, 1), got {self.mu_min}")
-        if self.t_fat_s <= 0 or self.t_rec_s <= 0:
-            raise ValueError(f"riener time constants must be > 0, got {self.t_fat_s}, {self.t_rec_s}")
+        for name in ("t_fat_s", "t_rec_s"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"riener {name} must be > 0 s, got {getattr(self, name)}")
 
 
 def riener_step(fitness: np.ndarray, activation: np.ndarray, dt_s: float, params: RienerParams) -> np.ndarray:

@@ -10,6 +10,7 @@ How ``nominal`` was calibrated, against which literature targets: ``docs/calibra
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import cache
@@ -176,10 +177,18 @@ def _build(kind: type, values: Mapping[str, Any], where: str) -> Any:
     unknown = sorted(set(values) - names)
     if unknown:
         raise ValueError(f"{where}: unknown key {unknown[0]!r}; expected {', '.join(sorted(names))}")
+    numeric = {f.name for f in dataclasses.fields(kind) if f.type in ("float", "int")}
+    for name in sorted(numeric & set(values)):
+        value = values[name]
+        if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+            raise ValueError(f"{where}.{name}={value!r} must be a finite number")
     try:
         return kind(**values)
     except TypeError as error:
         raise ValueError(f"{where}: {error}") from None
+    except ValueError as error:
+        text = str(error)
+        raise ValueError(text if text.startswith("person") else f"{where}: {text}") from None
 
 
 def person_from_mapping(values: Mapping[str, Any]) -> Person:

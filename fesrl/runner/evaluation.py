@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -20,11 +21,35 @@ from fesrl.runner.episodes import channel_fitness_percent, logged_episode, run_m
 
 
 def evaluation_trajectories(cfg: DictConfig) -> dict[str, Any]:
-    """``{name: trajectory option}``: the scenario's test trajectories, or the user's CSV (``task.trajectory``)."""
+    """``{name: trajectory option}``: the scenario's test trajectories, or the user's CSV (``task.trajectory``),
+    each checked as ``env.reset`` will check it (``ConfigError`` naming the file or name), without building the env."""
+    from fesrl.envs.scenarios import simulated_scenario
+    from fesrl.envs.tasks import arm_task, cycling_task
+    from fesrl.envs.trajectories import TrajectoryError, duration_s, test_trajectory, validate_trajectory
+
+    scenario = simulated_scenario(str(cfg.scenario.name))
+    task = cycling_task() if scenario == "cycling" else arm_task(scenario)
+    period = float(cfg.scenario.env.control_period_s)
     path = require_file(cfg, "task.trajectory")
     if path is not None:
-        return {path.stem: trajectory_from_csv(path)}
-    return {name: name for name in cfg.scenario.test_trajectories}
+        low, high = task.obs_low[task.target_index], task.obs_high[task.target_index]
+        try:
+            points = validate_trajectory(trajectory_from_csv(path), low, high)
+        except TrajectoryError as error:
+            raise ConfigError(f"task.trajectory={path}: {error}") from None
+        if duration_s(points) < period:
+            raise ConfigError(f"task.trajectory={path}: lasts {duration_s(points)} s, less than one control period "
+                              f"({period} s)")  # fmt: skip
+        return {path.stem: points}
+    names = cfg.scenario.test_trajectories
+    if not isinstance(names, Sequence) or isinstance(names, str) or not names:
+        raise ConfigError(f"scenario.test_trajectories={names} must be a non-empty list of names")
+    for name in names:
+        try:
+            test_trajectory(scenario, str(name))
+        except TrajectoryError as error:
+            raise ConfigError(f"scenario.test_trajectories: {error}") from None
+    return {str(name): str(name) for name in names}
 
 
 def evaluate(

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+from collections.abc import Sequence
 from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
@@ -34,6 +36,10 @@ def check_real(cfg: DictConfig) -> None:
     require_number(cfg, "stimulator.max_session_s", low=0.0, low_open=True, optional=True)
     calibration_schedule(cfg)
     stimulator_settings(cfg)
+    for key in ("stimulator.port", "scenario.sensor.upper_arm_port", "scenario.sensor.forearm_port"):
+        value = str(OmegaConf.select(cfg, key))
+        if "://" not in value and not os.path.exists(value):  # a device or pty path; URLs are pyserial's to check
+            raise ConfigError(f"{key}={value}: no such device (is it plugged in, or `fesrl emulate` running?)")
 
 
 def check_simulated_stimulator(cfg: DictConfig) -> None:
@@ -54,9 +60,15 @@ def calibration_schedule(cfg: DictConfig) -> CalibrationSchedule:
 def stimulator_settings(cfg: DictConfig) -> dict[str, Any]:
     """Keyword arguments of ``make_stimulator`` from the ``stimulator`` group, checked against the device."""
     from fesrl.stim.current import REHASTIM1, REHASTIM2, CurrentCalibration
+    from fesrl.stim.rehastim import stimulator_class
 
     s = cfg.stimulator
-    channels = [int(c) for c in s.channels]
+    channels = list(s.channels) if isinstance(s.channels, Sequence) and not isinstance(s.channels, str) else None
+    if not channels or any(isinstance(c, bool) or not isinstance(c, int) or not 1 <= c <= 8 for c in channels) \
+            or channels != sorted(set(channels)):  # fmt: skip
+        raise ConfigError(f"stimulator.channels={s.channels} must be device channels 1-8, strictly ascending")
+    require_number(cfg, "stimulator.frequency_hz", low=0.0, low_open=True)
+    require_number(cfg, "stimulator.ack_timeout_s", low=0.0, low_open=True)
     per_channel = {"current_min_ma": s.current_min_ma, "current_max_ma": s.current_max_ma,
                    "pulse_width_us": s.pulse_width_us}  # fmt: skip
     for key, values in per_channel.items():
@@ -74,7 +86,10 @@ def stimulator_settings(cfg: DictConfig) -> dict[str, Any]:
     try:
         slew = None if s.max_slew_per_s is None else float(s.max_slew_per_s)
         limits = StimulationLimits(float(s.max_intensity), slew)
-    except ValueError as error:
+        max_session_s = None if s.max_session_s is None else float(s.max_session_s)
+        stimulator_class(str(s.name)).validate(channels, calibrations, frequency_hz=float(s.frequency_hz),
+                                     timeout_s=float(s.ack_timeout_s), max_session_s=max_session_s)  # fmt: skip
+    except (TypeError, ValueError) as error:
         raise ConfigError(f"stimulator: {error}") from None
     return {
         "port": str(s.port), "channels": channels, "calibrations": calibrations,

@@ -45,6 +45,13 @@ __all__ = [
 _KINDS: dict[str, type[Stimulator]] = {"rehastim1": RehaStim1, "rehastim2": RehaStim2}
 
 
+def stimulator_class(kind: str) -> type[Stimulator]:
+    """The driver class of ``kind`` (``'rehastim1'`` or ``'rehastim2'``); raises ``ValueError`` for another."""
+    if kind not in _KINDS:
+        raise ValueError(f"unknown stimulator kind {kind!r}; expected one of {sorted(_KINDS)}")
+    return _KINDS[kind]
+
+
 def make_stimulator(kind: str, **settings: Any) -> Stimulator:
     """A connected driver: ``kind`` is ``'rehastim1'`` or ``'rehastim2'``; ``settings`` are ``Stimulator``'s.
 

@@ -78,22 +78,9 @@ class Stimulator(ABC):
         limits: StimulationLimits | None = None,
         max_session_s: float | None = None,
     ) -> None:
-        self.channels, self.calibrations = tuple(channels), tuple(calibrations)
-        if not self.channels or list(self.channels) != sorted(set(self.channels)):
-            raise ValueError(f"channels must be non-empty and strictly ascending, got {self.channels}")
-        if len(self.calibrations) != len(self.channels):
-            raise ValueError(f"{len(self.calibrations)} calibrations for {len(self.channels)} channels")
-        for calibration in self.calibrations:
-            calibration.check(self.device)
-        if not (math.isfinite(timeout_s) and timeout_s > 0):
-            raise ValueError(f"timeout_s must be > 0, got {timeout_s}")
-        if max_session_s is not None and not (math.isfinite(max_session_s) and max_session_s > 0):
-            raise ValueError(f"max_session_s must be > 0 or None, got {max_session_s}")
+        self._check_settings(channels, calibrations, frequency_hz, timeout_s, max_session_s)
         self.port, self.timeout_s, self.max_session_s = port, float(timeout_s), max_session_s
         self.name = f"{type(self).__name__} on {port}"
-        self._mask = sm1.channel_mask(self.channels)
-        self._pulse_widths_us = [c.pulse_width_us for c in self.calibrations]
-        self.frequency_hz = self._configure(frequency_hz)
         self._gate = SafetyGate(len(self.channels), limits)
         self._currents = np.zeros(len(self.channels), dtype=np.int64)
         self._lock = threading.RLock()  # re-entrant: a signal handler may stop() while this thread holds it
@@ -115,6 +102,46 @@ class Stimulator(ABC):
             raise
         self._thread = threading.Thread(target=self._supervise, name=f"supervisor {self.name}", daemon=True)
         self._thread.start()
+
+    @classmethod
+    def validate(
+        cls,
+        channels: Sequence[int],
+        calibrations: Sequence[CurrentCalibration],
+        *,
+        frequency_hz: float = 50.0,
+        timeout_s: float = 0.5,
+        max_session_s: float | None = None,
+    ) -> float:
+        """Every check of the constructor's settings, without opening a port (a config's pre-check); returns the
+        stimulation frequency the device will run at (Hz); raises ``ValueError`` like the constructor."""
+        probe = cls.__new__(cls)
+        probe._check_settings(channels, calibrations, frequency_hz, timeout_s, max_session_s)
+        return probe.frequency_hz
+
+    def _check_settings(
+        self,
+        channels: Sequence[int],
+        calibrations: Sequence[CurrentCalibration],
+        frequency_hz: float,
+        timeout_s: float,
+        max_session_s: float | None,
+    ) -> None:
+        """Check the settings and derive the channel mask, pulse widths and device frequency from them."""
+        self.channels, self.calibrations = tuple(channels), tuple(calibrations)
+        if not self.channels or list(self.channels) != sorted(set(self.channels)):
+            raise ValueError(f"channels must be non-empty and strictly ascending, got {self.channels}")
+        if len(self.calibrations) != len(self.channels):
+            raise ValueError(f"{len(self.calibrations)} calibrations for {len(self.channels)} channels")
+        for calibration in self.calibrations:
+            calibration.check(self.device)
+        if not (math.isfinite(timeout_s) and timeout_s > 0):
+            raise ValueError(f"timeout_s must be > 0, got {timeout_s}")
+        if max_session_s is not None and not (math.isfinite(max_session_s) and max_session_s > 0):
+            raise ValueError(f"max_session_s must be > 0 or None, got {max_session_s}")
+        self._mask = sm1.channel_mask(self.channels)
+        self._pulse_widths_us = [c.pulse_width_us for c in self.calibrations]
+        self.frequency_hz = self._configure(frequency_hz)
 
     # Protocol-specific parts.
     @abstractmethod

@@ -109,7 +109,7 @@ def test_gym_make_takes_the_person_as_a_preset_a_mapping_or_single_values() -> N
         (("arm", "reachable_fraction", 1.5), "reachable_fraction must be in (0, 1]"),
         (("arm", "flexor_passive_scale", 0.0), "flexor_passive_scale must be in (0, 10]"),
         (("arm", "colour", "blue"), "person.arm: unknown key 'colour'"),
-        (("fatigue", "riener", {"t_fat_s": -1.0}), "time constants must be > 0"),
+        (("fatigue", "riener", {"t_fat_s": -1.0}), "person.fatigue.riener: riener t_fat_s must be > 0 s"),
     ],
 )
 def test_a_bad_person_value_is_one_clear_error(change: tuple, message: str) -> None:

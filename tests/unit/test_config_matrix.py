@@ -53,8 +53,10 @@ def test_the_matrix_covers_every_shipped_choice() -> None:
 
 @pytest.mark.parametrize(("scenario", "controller", "stimulator", "profile"), MATRIX)
 def test_every_combination_composes_and_is_checked(scenario: str, controller: str, stimulator: str, profile: str):
+    ports = ["++stimulator.port=/dev/null", "scenario.sensor.upper_arm_port=/dev/null",
+             "scenario.sensor.forearm_port=/dev/null"] if scenario == "real" else []  # fmt: skip  # ports that exist
     cfg = composed([f"scenario={scenario}", f"controller={controller}", f"stimulator={stimulator}",
-                    f"profile={profile}", "command=run"])  # fmt: skip
+                    f"profile={profile}", "command=run", *ports])  # fmt: skip
     assert (cfg.scenario.name, cfg.controller.name, cfg.stimulator.name, cfg.profile_name) == (
         scenario, controller, stimulator, profile
     )  # fmt: skip

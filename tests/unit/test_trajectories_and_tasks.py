@@ -79,3 +79,21 @@ def test_stimulation_change_cost_by_hand() -> None:
     assert terms["change"] == pytest.approx(-2.0 * (0.3 + 0.1) / 2)
     assert terms["total"] == pytest.approx(-0.3 - 0.4)
     assert "change" not in reward_terms(40.0, 40.0, np.array([0.4, 0.2]), arm_task("horizontal"))
+
+
+def test_a_csv_without_header_or_with_a_byte_order_mark_reads_like_one_with_a_header(tmp_path) -> None:
+    from fesrl.config import trajectory_from_csv
+
+    points = np.array([[0.0, 40.0], [2.5, 60.0], [10.0, 60.0]])
+    np.savetxt(tmp_path / "bare.csv", points, delimiter=",")  # no header, exponent notation
+    (tmp_path / "bom.csv").write_text("time_s,target\n0,40\n2.5,60\n10,60\n", encoding="utf-8-sig")
+    for name in ("bare.csv", "bom.csv"):
+        assert trajectory_from_csv(tmp_path / name) == pytest.approx(points)
+
+
+def test_a_trajectory_longer_than_an_hour_is_refused() -> None:
+    from fesrl.envs.trajectories import MAX_TRAJECTORY_S, TrajectoryError, validate_trajectory
+
+    validate_trajectory([[0.0, 40.0], [MAX_TRAJECTORY_S, 40.0]])
+    with pytest.raises(TrajectoryError, match="more than the 3600 s"):
+        validate_trajectory([[0.0, 40.0], [MAX_TRAJECTORY_S + 1, 40.0]])
