@@ -19,10 +19,11 @@ from fesrl.runner.hardware_config import check_real, check_simulated_stimulator
 
 RESUME_MUST_MATCH = ("seed", "scenario.name", "controller.name")
 """Settings a resumed run must share with the run it continues (the seed fixes the training trajectories)."""
-RESUME_FIXED_GROUPS = ("scenario.env",)
-"""Groups of ``config.yaml`` whose every value a resumed run must keep: the episodes it trains on (length, control
-period, reward). The agent's settings (``controller.agent.*``) are compared with the checkpoint's own: it is built
-from those, so a new value would be ignored."""
+RESUME_FIXED_GROUPS = ("scenario.env", "person", "stimulator")
+"""Groups of ``config.yaml`` whose every value (nested ones too) a resumed run must keep: the episodes it trains on
+(length, control period, reward), the simulated person and the stimulator's limits. The agent's settings
+(``controller.agent.*``) are compared with the checkpoint's own: it is built from those, so a new value would be
+ignored."""
 
 
 def check(cfg: DictConfig) -> None:
@@ -78,17 +79,26 @@ def check_resume(cfg: DictConfig, resumed: Path) -> Any:
         before_group, now_group = OmegaConf.select(previous, group), OmegaConf.select(cfg, group)
         if not isinstance(before_group, DictConfig) or not isinstance(now_group, DictConfig):
             continue
-        before_values = OmegaConf.to_container(before_group, resolve=True)
-        now_values = OmegaConf.to_container(now_group, resolve=True)
-        assert isinstance(before_values, dict) and isinstance(now_values, dict)
-        for name in sorted(set(before_values) & set(now_values)):
-            refuse_change(resumed, f"{group}.{name}", before_values[name], now_values[name])
+        before_values = flatten(OmegaConf.to_container(before_group, resolve=True))
+        now_values = flatten(OmegaConf.to_container(now_group, resolve=True))
+        for name in sorted(set(before_values) | set(now_values)):
+            refuse_change(resumed, f"{group}.{name}", before_values.get(name), now_values.get(name))
     info = check_checkpoint(cfg, checkpoint, f"resume={resumed}")
     saved, now_config = dataclasses.asdict(info.config), dataclasses.asdict(sac_config(cfg))
     for name in sorted(set(saved) & set(now_config)):
         refuse_change(resumed, "seed" if name == "seed" else f"controller.agent.{name}", saved[name], now_config[name],
                       " (the checkpoint's agent and optimisers keep theirs)")  # fmt: skip
     return info
+
+
+def flatten(values: Any, prefix: str = "") -> dict[str, Any]:
+    """``{"a.b": value}`` for every leaf of nested mappings (a non-mapping is its own leaf under ``prefix``)."""
+    if not isinstance(values, dict):
+        return {prefix: values}
+    flat: dict[str, Any] = {}
+    for key, value in values.items():
+        flat.update(flatten(value, f"{prefix}.{key}" if prefix else str(key)))
+    return flat
 
 
 def refuse_change(resumed: Path, key: str, before: Any, now: Any, why: str = "") -> None:

@@ -72,7 +72,8 @@ def train_loop(
     the end) ``checkpoints/latest.pt`` and the training log are written, or ``on_checkpoint()`` is called instead.
     """
     every = int(cfg.controller.train.checkpoint_every)
-    bar = tqdm(range(agent.episodes_done, episodes), desc=phase, disable=not cfg.progress, leave=False)
+    # disable=None: tqdm turns itself off when stderr is not a terminal (a pipe, a log file, a batch job)
+    bar = tqdm(range(agent.episodes_done, episodes), desc=phase, disable=None if cfg.progress else True, leave=False)
     for episode in bar:
         episode_start = time.perf_counter()
         result = logged_episode(

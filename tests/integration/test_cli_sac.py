@@ -47,6 +47,14 @@ def test_train_logs_every_episode_and_checkpoints(tmp_path: Path, controller: st
     assert (run / "figures" / "training.png").is_file() and (run / "training.csv").is_file()
 
 
+def test_progress_bars_stay_out_of_pipes(tmp_path: Path) -> None:
+    tiny = [o for o in TINY if o != "progress=false"]
+    result = fesrl("train", "controller.train.episodes=2", *tiny, "progress=true", f"hydra.run.dir={tmp_path / 'run'}",
+                   cwd=tmp_path)  # fmt: skip  # stdout and stderr are pipes here
+    assert result.returncode == 0, result.stderr
+    assert "\r" not in result.stderr and "it/s" not in result.stderr and "s/it" not in result.stderr
+
+
 def test_resume_reaches_the_same_weights_as_an_uninterrupted_run(tmp_path: Path) -> None:
     whole, split = tmp_path / "whole", tmp_path / "split"
     assert fesrl("train", "controller.train.episodes=3", "controller=sac_gru", *TINY, f"hydra.run.dir={whole}",
@@ -121,6 +129,9 @@ def test_resume_says_when_nothing_is_left_and_refuses_settings_the_checkpoint_ig
         (["scenario.env.episode_s=6"], "ran with scenario.env.episode_s=4, this command has scenario.env.episode_s=6"),
         (["controller.agent.hidden_sizes=[64,64]"], "controller.agent.hidden_sizes=(32, 32), this command has"),
         (["controller=sac_mlp"], "ran with controller.name=sac_gru, this command has controller.name=sac_mlp"),
+        (["person.fatigue.model=3cc"], "ran with person.fatigue.model=riener, this command has person.fatigue.model=3cc"),
+        (["person.arm.reachable_fraction=0.25"], "person.arm.reachable_fraction=0.3, this command has"),
+        (["stimulator.max_intensity=0.8"], "ran with stimulator.max_intensity=1.0, this command has"),
     ]:
         result = fesrl("train", "controller.train.episodes=2", *TINY, *changed, f"resume={run}", cwd=work)
         assert result.returncode == 2, result.stderr
