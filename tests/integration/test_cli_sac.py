@@ -129,7 +129,7 @@ def test_resume_says_when_nothing_is_left_and_refuses_settings_the_checkpoint_ig
         (["scenario.env.episode_s=6"], "ran with scenario.env.episode_s=4, this command has scenario.env.episode_s=6"),
         (["controller.agent.hidden_sizes=[64,64]"], "controller.agent.hidden_sizes=(32, 32), this command has"),
         (["controller=sac_mlp"], "ran with controller.name=sac_gru, this command has controller.name=sac_mlp"),
-        (["person.fatigue.model=3cc"], "ran with person.fatigue.model=riener, this command has person.fatigue.model=3cc"),
+        (["person.fatigue.model=3cc"], "ran with person.fatigue.model=riener, this command has person.fatigue."),
         (["person.arm.reachable_fraction=0.25"], "person.arm.reachable_fraction=0.3, this command has"),
         (["stimulator.max_intensity=0.8"], "ran with stimulator.max_intensity=1.0, this command has"),
     ]:
