@@ -145,10 +145,20 @@ def lock(directories: list[Path]) -> None:
         fail(f"{error}; wait for it to end or choose another hydra.run.dir")
 
 
+def session_hint(cfg: DictConfig, run_dir: Path) -> str:
+    """``"; continue with: ..."`` after a stopped ``scenario=real`` session that recorded a finished stage, else ""."""
+    session = Path(str(cfg.resume)) if cfg.resume is not None else run_dir
+    if cfg.scenario.name != "real" or cfg.command not in ("train", "run") or not (session / "session.json").is_file():
+        return ""
+    return f"; continue with: fesrl {cfg.command} resume={session} and the same device overrides"
+
+
 def terminated(cfg: DictConfig | None = None, run_dir: Path | None = None) -> None:
     """One line for a SIGTERM (stimulation is off and logs are finished by now), and exit code 143."""
     message = "fesrl: terminated (SIGTERM); stimulation stopped, episode logs finished"
-    if cfg is not None and run_dir is not None and cfg.command in ("train", "run"):
+    if cfg is not None and run_dir is not None and cfg.scenario.name == "real" and session_hint(cfg, run_dir):
+        message += session_hint(cfg, run_dir)
+    elif cfg is not None and run_dir is not None and cfg.command in ("train", "run"):
         if (run_dir / "checkpoints" / "latest.pt").is_file():
             message += f"; continue with: fesrl {cfg.command} resume={run_dir}"
     print(message, file=sys.stderr)
@@ -171,10 +181,10 @@ def hydra_entry(cfg: DictConfig) -> None:
     except NothingToDo as note:  # a -m job (no precheck): its .hydra/ is written, its resumed directory untouched
         nothing_to_do(note)
     except OperatorStop as error:  # a key on the terminal: stimulation is off, logs are closed
-        print(f"fesrl: {error}", file=sys.stderr)
+        print(f"fesrl: {error}{session_hint(cfg, run_dir)}", file=sys.stderr)
         raise SystemExit(130) from None
     except HardwareError as error:  # the stimulator is already stopped; logs are closed by now
-        print(f"fesrl: error: {error}", file=sys.stderr)
+        print(f"fesrl: error: {error}{session_hint(cfg, run_dir)}", file=sys.stderr)
         raise SystemExit(EXIT_HARDWARE_ERROR) from None
     except KeyboardInterrupt:
         print("fesrl: interrupted", file=sys.stderr)

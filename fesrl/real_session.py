@@ -12,6 +12,9 @@
    (``checkpoints/pretrained.pt``), or the PID tuned by CMA-ES (``pid_gains.yaml``).
 5. SAC-GRU only: fine-tuned for ``scenario.finetune.episodes`` episodes on the person (``checkpoints/latest.pt``).
 
+Each finished stage is recorded in ``session.json`` (``fesrl.session_progress``); after a stop, ``fesrl run
+scenario=real resume=<run dir>`` (with the same device overrides) continues at the first unfinished one.
+
 ``fesrl eval scenario=real controller=pid|sac_gru`` runs the vertical test trajectories on the person. Every step
 goes to MCAP with the current in mA; the raw quaternions go to ``/fes/sensor``. Ctrl-C, SIGTERM, a ``q`` or Enter
 on the terminal, or any error stops the stimulator; hardware failures end the command with one line on stderr.
@@ -41,15 +44,16 @@ from fesrl.envs.fes_env import FesEnv
 from fesrl.envs.identification import ArmFit, identify_arm
 from fesrl.envs.scenarios import REAL_MODEL_SCENARIO, make_env, scenario_defaults
 from fesrl.envs.tasks import arm_task
-from fesrl.logging.run_record import RunRecord, TrainingLog, write_json_atomic, write_record
+from fesrl.logging.run_record import RunRecord, TrainingLog, read_record, write_json_atomic, write_record
 from fesrl.plants.hardware import AngleSample, HardwareError, HardwarePlant, first_line
-from fesrl.runner.build import env_kwargs, new_sac
+from fesrl.runner.build import env_kwargs, load_sac, new_sac
 from fesrl.runner.controllers import controller_kind
 from fesrl.runner.episodes import logged_episode, run_metadata
 from fesrl.runner.evaluation import evaluate, results_table
 from fesrl.runner.hardware_config import calibration_schedule, stimulator_settings
 from fesrl.runner.training import train_loop
 from fesrl.runner.tuning import tune
+from fesrl.session_progress import SessionProgress, read_progress, record_progress
 from fesrl.stim.limits import StimulationLimits
 from fesrl.termination import EXIT_TERMINATED, terminate
 
@@ -114,12 +118,17 @@ def _device_error_types() -> tuple[type[BaseException], ...]:
 
 
 @contextlib.contextmanager
-def hardware_plant(cfg: DictConfig, run_dir: Path) -> Iterator[HardwarePlant]:
+def hardware_plant(
+    cfg: DictConfig, run_dir: Path, progress: SessionProgress | None = None
+) -> Iterator[HardwarePlant]:
     """Open the stimulator and the IMUs, calibrate the IMUs, and yield the plant; everything is stopped after.
 
-    Inside, SIGINT and SIGTERM stop the stimulator first (``stop_on_signals``), then raise; so does a key.
+    ``progress``: what a resumed session had finished; with its IMU calibration, ``imu_calibration.json`` is reused.
+    A new calibration is recorded as finished once written. Inside, SIGINT and SIGTERM stop the stimulator first
+    (``stop_on_signals``), then raise; so does a key.
     """
     from fesrl.sensors.bno055 import ElbowImu
+    from fesrl.sensors.elbow_angle import ElbowCalibration
     from fesrl.stim.rehastim import make_stimulator, stop_on_signals
 
     sensor = cfg.scenario.sensor
@@ -135,11 +144,17 @@ def hardware_plant(cfg: DictConfig, run_dir: Path) -> Iterator[HardwarePlant]:
         with stop_on_signals(stimulator), operator_keys(stop_event):
             try:
                 imu.open()
-                calibration = imu.calibrate(
-                    float(sensor.reference_angle_deg), n_samples=int(sensor.calibration_samples),
-                    axis=tuple(float(a) for a in sensor.axis),
-                )  # fmt: skip
-                (run_dir / "imu_calibration.json").write_text(json.dumps(calibration.to_dict(), indent=2) + "\n")
+                saved = run_dir / "imu_calibration.json"
+                if progress is not None and progress.imu_calibration:
+                    imu.calibration = ElbowCalibration.from_dict(json.loads(saved.read_text()))
+                    print(f"IMU calibration: reused from {saved} (start a new session if the IMUs were moved)")
+                else:
+                    calibration = imu.calibrate(
+                        float(sensor.reference_angle_deg), n_samples=int(sensor.calibration_samples),
+                        axis=tuple(float(a) for a in sensor.axis),
+                    )  # fmt: skip
+                    saved.write_text(json.dumps(calibration.to_dict(), indent=2) + "\n")
+                    record_progress(run_dir, imu_calibration=True)
                 imu.start(float(sensor.rate_hz))
             except errors as error:
                 raise HardwareError(f"IMU: {first_line(error)}") from error
@@ -185,10 +200,19 @@ def model_env_kwargs(cfg: DictConfig, fit: ArmFit | None = None) -> dict[str, An
 
 
 # --- the session -------------------------------------------------------------------------------------------------
-def calibrate_and_identify(cfg: DictConfig, env: FesEnv, run_dir: Path) -> ArmFit:
-    """Record the open-loop staircase on the person, then fit the model to it (``identification.json``)."""
+def calibrate_and_identify(
+    cfg: DictConfig, env: FesEnv, run_dir: Path, progress: SessionProgress | None = None
+) -> ArmFit:
+    """Record the open-loop staircase on the person, then fit the model to it (``identification.json``); a resumed
+    session that had finished identification reads the fit back."""
     from fesrl.control.open_loop import ScheduleController
     from fesrl.logging.mcap_log import read_episode
+
+    if progress is not None and progress.identification:
+        saved = json.loads((run_dir / "identification.json").read_text())
+        fit = ArmFit(**{k: v for k, v in saved.items() if k != "wall_s"})
+        print(f"identification: reused from {run_dir / 'identification.json'}")
+        return replace(fit, evaluations=int(fit.evaluations))
 
     schedule = calibration_schedule(cfg).intensities(env.dt)
     duration = len(schedule) * env.dt
@@ -206,6 +230,7 @@ def calibrate_and_identify(cfg: DictConfig, env: FesEnv, run_dir: Path) -> ArmFi
         max_evaluations=int(cfg.scenario.identification.max_evaluations),
     )  # fmt: skip
     write_json_atomic(run_dir / "identification.json", {**fit.as_dict(), "wall_s": time.perf_counter() - started})
+    record_progress(run_dir, identification=True)
     print(f"identified: recruitable fraction {fit.recruitable_fraction:.3f}, threshold "
           f"{fit.recruitment_threshold:.3f}; replay RMSE {fit.rmse_deg:.2f} deg (default model "
           f"{fit.initial_rmse_deg:.2f} deg)")  # fmt: skip
@@ -219,19 +244,35 @@ def model_config(cfg: DictConfig) -> DictConfig:
     return model
 
 
-def prepare_pid(cfg: DictConfig, fit: ArmFit, run_dir: Path) -> RunRecord:
-    """Tune the PID by CMA-ES on the fitted model (``pid_gains.yaml``)."""
-    return tune(model_config(cfg), run_dir, env_overrides=fit.env_overrides())
+def prepare_pid(cfg: DictConfig, fit: ArmFit, run_dir: Path, progress: SessionProgress) -> RunRecord:
+    """Tune the PID by CMA-ES on the fitted model (``pid_gains.yaml``); a resumed session that had tuned it keeps
+    those gains."""
+    if progress.prepared:
+        print(f"PID gains: reused from {run_dir / 'pid_gains.yaml'}")
+        return read_record(run_dir)
+    record = tune(model_config(cfg), run_dir, env_overrides=fit.env_overrides())
+    record_progress(run_dir, prepared=True)
+    return record
 
 
 def pretrain_and_finetune(cfg: DictConfig, fit: ArmFit, env: FesEnv, run_dir: Path) -> RunRecord:
-    """SAC-GRU pre-trained on the fitted model, then fine-tuned on the person."""
+    """SAC-GRU pre-trained on the fitted model, then fine-tuned on the person. A resumed session goes on from its
+    ``checkpoints/latest.pt`` (pre-training or fine-tuning, wherever it stopped) with its training log."""
     import torch
 
     torch.set_num_threads(1)
     model = make_env(MODEL_SCENARIO, **model_env_kwargs(cfg, fit))
-    agent = new_sac(cfg, model)
+    pretrain_episodes = int(cfg.controller.train.episodes)
     history: dict[str, list[dict[str, float]]] = {"pretrain": [], "finetune": []}
+    checkpoint = run_dir / "checkpoints" / "latest.pt"
+    if cfg.resume is not None and checkpoint.is_file():
+        agent = load_sac(checkpoint, model)
+        previous = read_record(run_dir).train if (run_dir / "metrics.json").is_file() else None
+        rows = [] if previous is None else previous.history[: agent.episodes_done]
+        history = {"pretrain": rows[:pretrain_episodes], "finetune": rows[pretrain_episodes:]}
+        print(f"training: continues from {checkpoint} ({agent.episodes_done} episode(s) done)")
+    else:
+        agent = new_sac(cfg, model)
 
     def record() -> RunRecord:
         phases = {phase: len(rows) for phase, rows in history.items()}
@@ -241,35 +282,46 @@ def pretrain_and_finetune(cfg: DictConfig, fit: ArmFit, env: FesEnv, run_dir: Pa
     def log() -> None:
         write_record(run_dir, record())
 
-    pretrain_episodes = int(cfg.controller.train.episodes)
-    train_loop(cfg, model, agent, run_dir, pretrain_episodes, history["pretrain"], phase="pretrain", on_checkpoint=log)
-    agent.save(run_dir / "checkpoints" / "pretrained.pt")
+    def log_finetune() -> None:  # inside the checkpoint's deferred block: the log, the weights and the stage agree
+        log()
+        record_progress(run_dir, finetune_episodes=len(history["finetune"]))
+
+    if agent.episodes_done < pretrain_episodes:
+        train_loop(cfg, model, agent, run_dir, pretrain_episodes, history["pretrain"], phase="pretrain",
+                   on_checkpoint=log)  # fmt: skip
+        agent.save(run_dir / "checkpoints" / "pretrained.pt")
+        record_progress(run_dir, prepared=True)
     finetune_episodes = int(cfg.scenario.finetune.episodes)
-    print(f"fine-tuning on the person: {finetune_episodes} episodes of {env.episode_s:.0f} s")
-    # The person rests (stimulation off) while the agent learns between episodes.
+    left = pretrain_episodes + finetune_episodes - agent.episodes_done
+    print(f"fine-tuning on the person: {left} of {finetune_episodes} episodes of {env.episode_s:.0f} s")
+    # The person rests (stimulation off) while the agent learns between episodes; a checkpoint after each one, so
+    # that a stop loses at most the episode under way.
     train_loop(cfg, env, agent, run_dir, pretrain_episodes + finetune_episodes, history["finetune"],
-               phase="finetune", on_checkpoint=log, after_episode=env.plant.stop)  # fmt: skip
+               phase="finetune", on_checkpoint=log_finetune, after_episode=env.plant.stop,
+               checkpoint_every=1)  # fmt: skip
     log()
     return record()
 
 
-def train_on(cfg: DictConfig, plant: HardwarePlant, run_dir: Path) -> RunRecord:
-    """Calibrate, identify, prepare the controller on the fitted model, fine-tune SAC-GRU on the person."""
+def train_on(cfg: DictConfig, plant: HardwarePlant, run_dir: Path, progress: SessionProgress) -> RunRecord:
+    """Calibrate, identify, prepare the controller on the fitted model, fine-tune SAC-GRU on the person; the
+    stages ``progress`` has finished are not run again."""
     env = real_env(cfg, plant, episode_s=float(cfg.scenario.finetune.episode_s))
-    fit = calibrate_and_identify(cfg, env, run_dir)
+    fit = calibrate_and_identify(cfg, env, run_dir, progress)
     plant.stop()
     if controller_kind(cfg).learns:
         metrics = pretrain_and_finetune(cfg, fit, env, run_dir)
     else:
-        metrics = prepare_pid(cfg, fit, run_dir)
+        metrics = prepare_pid(cfg, fit, run_dir, progress)
     plant.stop()
     return replace(metrics, scenario="real", identification=fit.as_dict(), timing=plant.timing().as_dict())
 
 
 def command_train_real(cfg: DictConfig, run_dir: Path) -> RunRecord:
     """Calibrate, identify, prepare the controller and (SAC) fine-tune it on the person."""
-    with hardware_plant(cfg, run_dir) as plant:
-        record = train_on(cfg, plant, run_dir)
+    progress = session_progress(cfg, run_dir)
+    with hardware_plant(cfg, run_dir, progress) as plant:
+        record = train_on(cfg, plant, run_dir, progress)
     write_record(run_dir, record)
     return record
 
@@ -299,14 +351,25 @@ def command_eval_real(cfg: DictConfig, run_dir: Path) -> RunRecord:
 def command_run_real(cfg: DictConfig, run_dir: Path) -> RunRecord:
     """One session with the person: train (calibrate, identify, prepare, fine-tune), then evaluate."""
     started = time.perf_counter()
-    with hardware_plant(cfg, run_dir) as plant:
-        trained = train_on(cfg, plant, run_dir)
+    progress = session_progress(cfg, run_dir)
+    with hardware_plant(cfg, run_dir, progress) as plant:
+        trained = train_on(cfg, plant, run_dir, progress)
         write_record(run_dir, trained)
         evaluated = eval_on(cfg, plant, run_dir, trained_in=run_dir)
     record = replace(trained, command="run", eval=evaluated.eval, eval_timing=evaluated.timing,
                      wall_s=time.perf_counter() - started)  # fmt: skip
     write_record(run_dir, record)
+    record_progress(run_dir, evaluated=True)
     return record
+
+
+def session_progress(cfg: DictConfig, run_dir: Path) -> SessionProgress:
+    """What this session had finished before: a resumed one's ``session.json`` (said on stdout), else nothing."""
+    progress = read_progress(run_dir) if cfg.resume is not None else None
+    if progress is None:
+        return SessionProgress()
+    print(f"resuming the session in {run_dir}: finished before: {progress.describe()}")
+    return progress
 
 
 REAL_COMMANDS = {"train": command_train_real, "eval": command_eval_real, "run": command_run_real}

@@ -62,33 +62,81 @@ def check_resume(cfg: DictConfig, resumed: Path) -> Any:
     checkpoint's ``CheckpointInfo``."""
     if cfg.command not in ("train", "run"):
         raise ConfigError(f"resume={resumed}: only `fesrl train` and `fesrl run` continue a run, not {cfg.command}")
+    if cfg.scenario.name == "real":
+        return check_real_resume(cfg, resumed)
     checkpoint = resumed / "checkpoints" / "latest.pt"
     if not checkpoint.is_file():
         raise ConfigError(f"resume={resumed}: no checkpoints/latest.pt in that run directory")
-    try:
-        previous = OmegaConf.load(resumed / "config.yaml")
-    except (OSError, ValueError, yaml.YAMLError):
-        previous = None  # no readable config: the checkpoint's own checks (task, kind, channels) still apply
+    previous = previous_config(resumed)  # None: the checkpoint's own checks (task, kind, channels) still apply
     for key in RESUME_MUST_MATCH if previous is not None else ():
         before, now = OmegaConf.select(previous, key), OmegaConf.select(cfg, key)
         if before is not None and before != now:
             raise ConfigError(f"resume={resumed} ran with {key}={before}, this command has {key}={now}")
     if not controller_kind(cfg).learns:
         raise ConfigError(f"resume={resumed}: controller={cfg.controller.name} is tuned, not trained; resume a SAC run")
-    for group in RESUME_FIXED_GROUPS if previous is not None else ():
-        before_group, now_group = OmegaConf.select(previous, group), OmegaConf.select(cfg, group)
-        if not isinstance(before_group, DictConfig) or not isinstance(now_group, DictConfig):
-            continue
-        before_values = flatten(OmegaConf.to_container(before_group, resolve=True))
-        now_values = flatten(OmegaConf.to_container(now_group, resolve=True))
-        for name in sorted(set(before_values) | set(now_values)):
-            refuse_change(resumed, f"{group}.{name}", before_values.get(name), now_values.get(name))
+    compare_groups(cfg, previous, resumed)
     info = check_checkpoint(cfg, checkpoint, f"resume={resumed}")
     saved, now_config = dataclasses.asdict(info.config), dataclasses.asdict(sac_config(cfg))
     for name in sorted(set(saved) & set(now_config)):
         refuse_change(resumed, "seed" if name == "seed" else f"controller.agent.{name}", saved[name], now_config[name],
                       " (the checkpoint's agent and optimisers keep theirs)")  # fmt: skip
     return info
+
+
+def previous_config(resumed: Path) -> DictConfig | None:
+    """The resumed run's ``config.yaml`` (None when unreadable)."""
+    try:
+        loaded = OmegaConf.load(resumed / "config.yaml")
+    except (OSError, ValueError, yaml.YAMLError):
+        return None
+    return loaded if isinstance(loaded, DictConfig) else None
+
+
+def compare_groups(cfg: DictConfig, previous: DictConfig | None, resumed: Path, groups: tuple[str, ...] = (),
+                   skip_suffixes: tuple[str, ...] = ()) -> None:  # fmt: skip
+    """Refuse a change of any value of ``RESUME_FIXED_GROUPS`` (and ``groups``), keys ending in ``skip_suffixes``
+    left out."""
+    for group in (*RESUME_FIXED_GROUPS, *groups) if previous is not None else ():
+        before_group, now_group = OmegaConf.select(previous, group), OmegaConf.select(cfg, group)
+        if not isinstance(before_group, DictConfig) or not isinstance(now_group, DictConfig):
+            continue
+        before_values = flatten(OmegaConf.to_container(before_group, resolve=True))
+        now_values = flatten(OmegaConf.to_container(now_group, resolve=True))
+        for name in sorted(set(before_values) | set(now_values)):
+            if not name.endswith(skip_suffixes):
+                refuse_change(resumed, f"{group}.{name}", before_values.get(name), now_values.get(name))
+
+
+REAL_RESUME_GROUPS = ("scenario.calibration", "scenario.identification", "scenario.finetune", "controller.train",
+                      "controller.tune")  # fmt: skip
+"""A resumed session keeps its recipe too: the staircase, identification, fine-tuning and budgets. The device paths
+(``*port``: a re-plugged USB adapter may change them) and ``scenario.sensor.*`` may differ."""
+
+
+def check_real_resume(cfg: DictConfig, resumed: Path) -> Any:
+    """``resume=<run dir>`` of a ``scenario=real`` session: its ``session.json`` readable, the same controller,
+    seed and recipe; ``NothingToDo`` when it was evaluated already. Returns its ``SessionProgress``."""
+    from fesrl.session_progress import ProgressError, read_progress
+
+    try:
+        progress = read_progress(resumed)
+    except ProgressError as error:
+        raise ConfigError(f"resume={resumed}: {error}") from None
+    if progress is None:
+        raise ConfigError(f"resume={resumed}: no session.json: not a scenario=real session directory")
+    previous = previous_config(resumed)
+    for key in RESUME_MUST_MATCH if previous is not None else ():
+        before, now = OmegaConf.select(previous, key), OmegaConf.select(cfg, key)
+        if before is not None and before != now:
+            raise ConfigError(f"resume={resumed} ran with {key}={before}, this command has {key}={now}")
+    compare_groups(cfg, previous, resumed, REAL_RESUME_GROUPS, skip_suffixes=("port",))
+    checkpoint = resumed / "checkpoints" / "latest.pt"
+    if controller_kind(cfg).learns and checkpoint.is_file():
+        check_checkpoint(cfg, checkpoint, f"resume={resumed}")
+    if progress.evaluated or (cfg.command == "train" and progress.prepared and (
+            not controller_kind(cfg).learns or progress.finetune_episodes >= int(cfg.scenario.finetune.episodes))):
+        raise NothingToDo(f"resume={resumed}: nothing left to do: that session finished ({progress.describe()})")
+    return progress
 
 
 def flatten(values: Any, prefix: str = "") -> dict[str, Any]:

@@ -64,14 +64,16 @@ def train_loop(
     phase: str = "train",
     on_checkpoint: Callable[[], None] | None = None,
     after_episode: Callable[[], None] | None = None,
+    checkpoint_every: int | None = None,
 ) -> None:
     """Train ``agent`` on ``env`` until it has done ``episodes`` episodes, appending rows to ``history``.
 
     Each episode is logged to ``episodes/<phase>_<n>.mcap``; ``after_episode()`` runs before its learning phase
     (hardware: stop stimulating while the agent learns). Every ``controller.train.checkpoint_every`` episodes (and at
-    the end) ``checkpoints/latest.pt`` and the training log are written, or ``on_checkpoint()`` is called instead.
+    the end; ``checkpoint_every`` overrides it) ``checkpoints/latest.pt`` and the training log are written, or
+    ``on_checkpoint()`` is called instead.
     """
-    every = int(cfg.controller.train.checkpoint_every)
+    every = int(cfg.controller.train.checkpoint_every if checkpoint_every is None else checkpoint_every)
     # disable=None: tqdm turns itself off when stderr is not a terminal (a pipe, a log file, a batch job)
     bar = tqdm(range(agent.episodes_done, episodes), desc=phase, disable=None if cfg.progress else True, leave=False)
     for episode in bar:

@@ -158,6 +158,45 @@ def test_a_pid_session_tunes_on_the_fitted_model_then_evaluates_on_the_person(pr
 
 
 @pytest.mark.parametrize("protocol", ["rehastim1"])
+def test_a_stopped_session_resumes_at_its_first_unfinished_stage(protocol, emulator, tmp_path):
+    run_dir = tmp_path / "run"
+    csv = trajectory_csv(tmp_path, 2.0)
+    session = [*SHORT_SESSION, "scenario.finetune.episodes=3", f"task.trajectory={csv}"]
+    proc = client(protocol, emulator, "run", run_dir, *session)
+    assert proc.stdout is not None
+    for line in proc.stdout:  # stop it during fine-tuning, once one fine-tuning episode is checkpointed
+        if line.startswith("finetune episode 2:"):  # episodes count on from the 2 pre-training ones
+            break
+    deadline = time.monotonic() + 60
+    while json.loads((run_dir / "session.json").read_text())["finetune_episodes"] < 1:
+        assert time.monotonic() < deadline, "the first fine-tuning episode was never recorded"
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 143, err[-2000:]
+    assert f"continue with: fesrl run resume={run_dir}" in err.strip().splitlines()[-1]
+    stopped = json.loads((run_dir / "session.json").read_text())
+    assert stopped["imu_calibration"] and stopped["identification"] and stopped["prepared"]
+    assert 1 <= stopped["finetune_episodes"] < 3 and not stopped["evaluated"]
+    staircase = (run_dir / "episodes" / "calibration.mcap").stat().st_mtime_ns
+    resumed = client(protocol, emulator, "run", tmp_path / "again", *session, f"resume={run_dir}")
+    out, err = resumed.communicate(timeout=240)
+    assert resumed.returncode == 0, err[-2000:]
+    for reused in ("IMU calibration: reused", "identification: reused", "training: continues from"):
+        assert reused in out, out[-2000:]
+    assert "calibration: open-loop staircase" not in out and "pretrain episode" not in out
+    assert (run_dir / "episodes" / "calibration.mcap").stat().st_mtime_ns == staircase  # not recorded again
+    metrics = json.loads((run_dir / "metrics.json").read_text())
+    assert metrics["train"]["phases"] == {"pretrain": 2, "finetune": 3}
+    assert [row["episode"] for row in metrics["train"]["history"]] == [0, 1, 2, 3, 4]
+    assert metrics["eval"]["trajectory"]["rmse"] < 40.0
+    assert json.loads((run_dir / "session.json").read_text())["evaluated"]
+    again = client(protocol, emulator, "run", tmp_path / "third", *session, f"resume={run_dir}")
+    _, err = again.communicate(timeout=60)
+    assert again.returncode == 0 and "nothing left to do" in err, err[-2000:]
+
+
+@pytest.mark.parametrize("protocol", ["rehastim1"])
 @pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
 def test_rehastim1_stop_is_sent_on_sigterm_and_sigint(protocol, emulator, tmp_path, signum):
     proc, run_dir = stimulating_eval(protocol, emulator, tmp_path)

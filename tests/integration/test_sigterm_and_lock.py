@@ -18,7 +18,7 @@ from fesrl.logging.mcap_log import read_episode
 from .test_cli import FESRL, fesrl
 from .test_cli_sac import TINY
 
-LONG_CSV = "time_s,target\n0,40\n3600,80\n7200,40\n"
+LONG_CSV = "time_s,target\n0,40\n1800,80\n3600,40\n"  # an hour: the longest trajectory accepted
 """Two hours of targets: an evaluation that runs for minutes of wall time, so a signal lands mid-episode."""
 
 

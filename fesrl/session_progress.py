@@ -1,0 +1,76 @@
+"""Which stages of a ``scenario=real`` session are finished: ``session.json`` in the run directory.
+
+Each stage is recorded the moment it completes, next to the file that holds its result, so that ``resume=<dir>``
+continues at the first unfinished stage instead of starting the volunteer's session again:
+
+=================  =====================================================  ===========================================
+stage              its result                                             on resume
+=================  =====================================================  ===========================================
+imu_calibration    ``imu_calibration.json``                               reused (the IMUs must not have been moved)
+identification     ``episodes/calibration.mcap``, ``identification.json``  the fit is read back
+prepared           ``checkpoints/pretrained.pt`` or ``pid_gains.yaml``    SAC: training continues from ``latest.pt``
+finetune_episodes  ``checkpoints/latest.pt`` after each episode          fine-tuning continues after the last one
+evaluated          ``metrics.json`` with the test results                 nothing left to do
+=================  =====================================================  ===========================================
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, fields, replace
+from pathlib import Path
+
+from fesrl.logging.run_record import write_json_atomic
+
+PROGRESS_FILE = "session.json"
+
+
+class ProgressError(ValueError):
+    """A ``session.json`` that cannot be read as a session's progress."""
+
+
+@dataclass(frozen=True)
+class SessionProgress:
+    """The finished stages of one session (module docstring); a fresh session has none."""
+
+    imu_calibration: bool = False
+    identification: bool = False
+    prepared: bool = False
+    finetune_episodes: int = 0
+    evaluated: bool = False
+
+    def describe(self) -> str:
+        """The finished stages in words, for the resumed session's first line."""
+        done = [name for name in ("imu_calibration", "identification", "prepared") if getattr(self, name)]
+        if self.finetune_episodes:
+            done.append(f"{self.finetune_episodes} fine-tuning episode(s)")
+        if self.evaluated:
+            done.append("evaluation")
+        return ", ".join(done) or "nothing"
+
+
+def read_progress(run_dir: Path) -> SessionProgress | None:
+    """The progress recorded in ``run_dir`` (None when it has no ``session.json``); raises ``ProgressError``."""
+    path = run_dir / PROGRESS_FILE
+    if not path.is_file():
+        return None
+    try:
+        values = json.loads(path.read_text())
+    except (OSError, ValueError) as error:
+        raise ProgressError(f"{path}: unreadable ({error})") from None
+    names = {f.name: f.type for f in fields(SessionProgress)}
+    if not isinstance(values, dict) or set(values) - set(names):
+        raise ProgressError(f"{path}: expected the keys {', '.join(names)}, got {values!r}")
+    for name, value in values.items():
+        wanted = bool if names[name] == "bool" else int
+        if not isinstance(value, wanted) or (wanted is int and (isinstance(value, bool) or value < 0)):
+            raise ProgressError(f"{path}: {name}={value!r} is not a {wanted.__name__}")
+    return SessionProgress(**values)
+
+
+def record_progress(run_dir: Path, **finished: bool | int) -> SessionProgress:
+    """The progress in ``run_dir`` (none yet: a fresh one) with the ``finished`` stages set, written atomically to
+    ``run_dir/session.json``; returns it."""
+    updated = replace(read_progress(run_dir) or SessionProgress(), **finished)
+    write_json_atomic(run_dir / PROGRESS_FILE, asdict(updated))
+    return updated
