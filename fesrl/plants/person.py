@@ -192,7 +192,13 @@ def _build(kind: type, values: Mapping[str, Any], where: str) -> Any:
 
 
 def person_from_mapping(values: Mapping[str, Any]) -> Person:
-    """A ``Person`` from nested plain values (a preset file or ``cfg.person``); raises ``ValueError``."""
+    """A ``Person`` from nested plain values (a preset file or ``cfg.person``); raises ``ValueError``. Values with
+    a ``population`` block (``person=population``) are one drawn person: ``person.seed``'s
+    (``fesrl.plants.population.draw_person_values``)."""
+    if "population" in values or "seed" in values:
+        from fesrl.plants.population import draw_person_values
+
+        values = draw_person_values(values, values.get("seed", 0))
     fatigue = dict(values.get("fatigue") or {})
     three = dict(fatigue.get("three_compartment") or {})
     where_3cc = "person.fatigue.three_compartment"
@@ -228,15 +234,36 @@ def person_from_mapping(values: Mapping[str, Any]) -> Person:
     )
 
 
-@cache
-def person_preset(name: str) -> Person:
-    """The packaged preset ``fesrl/configs/person/<name>.yaml``; raises ``ValueError`` for an unknown name."""
+def _merged(base: Mapping[str, Any], top: Mapping[str, Any]) -> dict[str, Any]:
+    """``base`` with ``top``'s values over it, nested mappings merged key by key (as Hydra composes a group)."""
+    merged = dict(base)
+    for key, value in top.items():
+        old = merged.get(key)
+        merged[key] = _merged(old, value) if isinstance(old, Mapping) and isinstance(value, Mapping) else value
+    return merged
+
+
+def preset_values(name: str) -> dict[str, Any]:
+    """The values of the packaged preset ``fesrl/configs/person/<name>.yaml``, its ``defaults`` list (other presets
+    it builds on, as Hydra reads it) merged in; raises ``ValueError`` for an unknown name."""
     folder = resources.files("fesrl") / "configs" / "person"
     path = folder / f"{name}.yaml"
     if not path.is_file():
         choices = sorted(p.name.removesuffix(".yaml") for p in folder.iterdir() if p.name.endswith(".yaml"))
         raise ValueError(f"unknown person preset {name!r}; choose one of {', '.join(choices)}")
-    return person_from_mapping(yaml.safe_load(path.read_text()))
+    own = yaml.safe_load(path.read_text()) or {}
+    values: dict[str, Any] = {}
+    for entry in own.pop("defaults", []):
+        if entry != "_self_":
+            values = _merged(values, preset_values(str(entry)))
+    return _merged(values, own)
+
+
+@cache
+def person_preset(name: str) -> Person:
+    """The packaged preset ``fesrl/configs/person/<name>.yaml`` (``person=population``: its default seed's person);
+    raises ``ValueError`` for an unknown name."""
+    return person_from_mapping(preset_values(name))
 
 
 def nominal_person() -> Person:
