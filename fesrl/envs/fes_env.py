@@ -9,6 +9,7 @@ controller was given *before* it (in the observation it acted on), so a hindsigh
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any, ClassVar
 
 import gymnasium as gym
@@ -25,6 +26,7 @@ from fesrl.envs.trajectories import (
     validate_trajectory,
 )
 from fesrl.plants.base import Measurement, Plant
+from fesrl.plants.sensing import Sensing, SensingSettings
 from fesrl.stim.limits import SafetyGate, StimulationLimits, numeric_request
 
 TIME_EPSILON_S = 1e-9
@@ -61,6 +63,8 @@ class FesEnv(gym.Env):
         episode_s: length of a random training episode in s (the paper's 90 s).
         limits: the safety gate's limits.
         observation_bounds: ``(low, high)`` of the observation space (wider than the normalisation ranges).
+        sensing: the person's sensing and actuation imperfections (``fesrl.plants.sensing``); None or all zero:
+            none, the plant's measurement is the observation.
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
@@ -74,6 +78,7 @@ class FesEnv(gym.Env):
         episode_s: float = 90.0,
         limits: StimulationLimits | None = None,
         observation_bounds: tuple[tuple[float, ...], tuple[float, ...]] | None = None,
+        sensing: SensingSettings | None = None,
     ) -> None:
         check_control_period(control_period_s, getattr(plant, "timestep_s", None))
         if not episode_s >= control_period_s:
@@ -98,6 +103,7 @@ class FesEnv(gym.Env):
         self.time_s = 0.0
         self._steps_left = 0
         self._previous_applied = np.zeros(len(self.channel_names))
+        self._sensing = None if sensing is None or not sensing.active else Sensing(sensing, n_ch, self.dt)
 
     # --- gymnasium API --------------------------------------------------------------------------------------
     def reset(
@@ -132,6 +138,9 @@ class FesEnv(gym.Env):
         self._previous_applied = np.zeros(len(self.channel_names))
         self.time_s = 0.0
         measurement = self.plant.reset(self.np_random, randomize=randomize, target=float(self._targets[0]))
+        if self._sensing is not None:
+            self._sensing.reset()
+            measurement = self._sensed(measurement)
         zero = np.zeros(len(self.channel_names))
         target = float(self._targets[0])
         return self._observation(measurement, target), self._info(measurement, zero, zero, None, target)
@@ -139,7 +148,10 @@ class FesEnv(gym.Env):
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         requested = numeric_request(action, len(self.channel_names))  # parsed once: for the gate and for the log
         applied = self.gate.apply(requested, self.dt)  # None (not numeric) gives zero stimulation
-        measurement = self.plant.apply(applied, self.dt)
+        if self._sensing is None:
+            measurement = self.plant.apply(applied, self.dt)
+        else:  # the person's imperfections: a delay and an efficacy drift in, a noisy biased angle out
+            measurement = self._sensed(self.plant.apply(self._sensing.deliver(applied, self.time_s), self.dt))
         self._step_index += 1
         self.time_s = self._step_index * self.dt
         self._steps_left -= 1
@@ -160,6 +172,11 @@ class FesEnv(gym.Env):
         self.plant.close()
 
     # --- helpers --------------------------------------------------------------------------------------------
+    def _sensed(self, measurement: Measurement) -> Measurement:
+        assert self._sensing is not None
+        values = self._sensing.sense(measurement.values, self.task.tracked_index, self.np_random)
+        return measurement if values is measurement.values else dataclasses.replace(measurement, values=values)
+
     def _observation(self, measurement: Measurement, target: float) -> np.ndarray:
         obs = np.empty(len(self._obs_low), dtype=np.float32)
         obs[: len(measurement.values)] = measurement.values

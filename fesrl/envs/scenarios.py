@@ -189,4 +189,5 @@ def make_env(
         episode_s=episode_s,
         limits=limits,
         observation_bounds=defaults.observation_bounds,
+        sensing=None if scenario == "cycling" else body.sensing,  # the arm's IMU; the crank encoder is exact
     )

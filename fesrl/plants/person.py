@@ -12,7 +12,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cache
 from importlib import resources
 from typing import Any
@@ -22,6 +22,7 @@ import yaml
 from fesrl.physiology.fatigue import RienerParams, ThreeCompartmentParams
 from fesrl.physiology.recruitment import Recruitment
 from fesrl.plants.fes_mujoco import PhysiologyConfig
+from fesrl.plants.sensing import SensingSettings
 
 FATIGUE_MODEL_NAMES = ("riener", "3cc", "none")
 FATIGUE_DRIVES = ("pool", "muscle")
@@ -133,6 +134,8 @@ class Person:
         fatigue: fatigue model and parameters.
         arm: the arm (vertical and horizontal elbow).
         legs: the legs (cycling).
+        sensing: the arm session's sensing and actuation imperfections (IMU noise and drift, a delay, an efficacy
+            drift; ``fesrl.plants.sensing``); all zero for the nominal person.
     """
 
     name: str
@@ -140,6 +143,7 @@ class Person:
     fatigue: FatigueSettings
     arm: ArmSettings
     legs: LimbSettings
+    sensing: SensingSettings = field(default_factory=SensingSettings)
 
     def __post_init__(self) -> None:
         if not 0.0 < self.activation_time_constant_s <= 5.0:
@@ -226,12 +230,14 @@ def person_from_mapping(values: Mapping[str, Any]) -> Person:
         limb_values["recruitment"] = _build(Recruitment, curve, f"person.{name}.recruitment")
         return _build(kind, limb_values, f"person.{name}")
 
-    rest = {key: value for key, value in values.items() if key not in ("fatigue", "arm", "legs")}
+    rest = {key: value for key, value in values.items() if key not in ("fatigue", "arm", "legs", "sensing")}
+    sensing = _build(SensingSettings, values.get("sensing") or {}, "person.sensing")
     return _build(
         Person,
-        {**rest, "fatigue": fatigue_settings, "arm": limb("arm", ArmSettings), "legs": limb("legs", LimbSettings)},
+        {**rest, "fatigue": fatigue_settings, "arm": limb("arm", ArmSettings), "legs": limb("legs", LimbSettings),
+         "sensing": sensing},
         "person",
-    )
+    )  # fmt: skip
 
 
 def _merged(base: Mapping[str, Any], top: Mapping[str, Any]) -> dict[str, Any]:

@@ -79,6 +79,11 @@ def draw_person_values(values: Mapping[str, Any], seed: int) -> dict[str, Any]:
             node = node.get(part) if isinstance(node, dict) else None
         if not isinstance(node, dict) or not isinstance(node.get(leaf), int | float) or isinstance(node[leaf], bool):
             raise ValueError(f"person.population.{path}: not a number of the person")
-        node[leaf] = ranges[path].draw(rng)
+        value = ranges[path].draw(rng)
+        if isinstance(node[leaf], int):  # an integer value: each integer of [low, high] equally likely
+            low, high = math.ceil(ranges[path].low), math.floor(ranges[path].high)
+            value = min(high, low + int((value - ranges[path].low) / max(ranges[path].high - ranges[path].low,
+                                                                           1e-12) * (high - low + 1)))  # fmt: skip
+        node[leaf] = value
     person["name"] = f"population-{seed}"
     return person

@@ -25,3 +25,8 @@ arm:                        # myoelbow_1dof6muscles (myo-sim), both arm scenario
 legs:                       # the 18-muscle cycling legs
   recruitment: {threshold: 0.1, saturation: 1.0, shape: linear}
   reachable_fraction: 1.0
+sensing:                    # between the arm and the controller (fesrl.plants.sensing); all 0: none
+  angle_noise_deg: 0.0      # RMS white noise on the IMU elbow angle (deg)
+  bias_drift_deg_per_sqrt_s: 0.0  # random-walk bias of the angle (deg per sqrt(s))
+  delay_steps: 0            # control periods before a stimulation command acts
+  gain_drift_per_min: 0.0   # stimulation efficacy change per minute of an episode (fraction)

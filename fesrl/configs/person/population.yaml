@@ -19,3 +19,7 @@ population:                                   # dotted path in the person: {low,
   arm.extensor_passive_scale: {low: 1.0, high: 2.25, log: true}
   arm.forearm_mass_kg: {low: 1.2, high: 2.0}                       # forearm + hand of a 55-90 kg adult
   activation_time_constant_s: {low: 0.15, high: 0.4}               # T_a around the nominal 0.26 s
+  sensing.angle_noise_deg: {low: 0.5, high: 2.0}                   # IMU angle noise, RMS
+  sensing.bias_drift_deg_per_sqrt_s: {low: 0.0, high: 0.06}        # up to ~1.5 deg of drift in 10 min
+  sensing.delay_steps: {low: 0, high: 2}                           # 0, 1 or 2 control periods (integer draw)
+  sensing.gain_drift_per_min: {low: -0.02, high: 0.02}             # up to +-12% by the end of a 6-min test

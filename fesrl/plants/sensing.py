@@ -1,0 +1,101 @@
+"""What lies between a simulated person and the controller: IMU angle noise and bias drift, a delay before the
+stimulation acts, and a slow drift of its efficacy over the session (electrode and skin changes).
+
+Pure numpy; ``FesEnv`` applies it in the arm scenarios when the person's ``sensing`` settings are not all zero
+(``fesrl.plants.person.Person.sensing``; the nominal person's are, so its numbers are untouched). Sources of the
+ranges a population draws from: docs/population.md.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+GAIN_LIMITS = (0.5, 1.5)
+"""Bounds of the efficacy factor a drift can reach (a session changing the response by more is not one session)."""
+
+
+@dataclass(frozen=True)
+class SensingSettings:
+    """Sensing and actuation imperfections of one person's session.
+
+    Attributes:
+        angle_noise_deg: RMS of white noise on the measured elbow angle (deg); IMU angles: 0.5-2 deg.
+        bias_drift_deg_per_sqrt_s: random-walk bias on the angle: its standard deviation after t seconds is this
+            times ``sqrt(t)`` (deg per sqrt(s)).
+        delay_steps: control periods between a stimulation command and its effect on the muscles (0-2).
+        gain_drift_per_min: the stimulation's efficacy changes by this fraction per minute of the episode
+            (``1 + drift * t / 60``, within ``GAIN_LIMITS``).
+    """
+
+    angle_noise_deg: float = 0.0
+    bias_drift_deg_per_sqrt_s: float = 0.0
+    delay_steps: int = 0
+    gain_drift_per_min: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.angle_noise_deg <= 10.0:
+            raise ValueError(f"angle_noise_deg must be in [0, 10] deg, got {self.angle_noise_deg}")
+        if not 0.0 <= self.bias_drift_deg_per_sqrt_s <= 1.0:
+            raise ValueError(f"bias_drift_deg_per_sqrt_s must be in [0, 1], got {self.bias_drift_deg_per_sqrt_s}")
+        delay = self.delay_steps
+        if isinstance(delay, bool) or not isinstance(delay, int) or not 0 <= delay <= 5:
+            raise ValueError(f"delay_steps must be an integer in 0-5, got {self.delay_steps!r}")
+        if not -0.2 <= self.gain_drift_per_min <= 0.2:
+            raise ValueError(f"gain_drift_per_min must be in [-0.2, 0.2], got {self.gain_drift_per_min}")
+
+    @property
+    def active(self) -> bool:
+        """Whether any imperfection is on (all zero: the env is the plant itself)."""
+        return bool(self.angle_noise_deg or self.bias_drift_deg_per_sqrt_s or self.delay_steps
+                    or self.gain_drift_per_min)  # fmt: skip
+
+
+def efficacy_gain(time_s: float, gain_drift_per_min: float) -> float:
+    """The stimulation's efficacy factor ``time_s`` into an episode (1 at its start), within ``GAIN_LIMITS``."""
+    return float(min(max(1.0 + gain_drift_per_min * time_s / 60.0, GAIN_LIMITS[0]), GAIN_LIMITS[1]))
+
+
+class Sensing:
+    """One episode's imperfections: the stimulation queue (``delay_steps``) and the angle's bias.
+
+    Args:
+        settings: the person's ``SensingSettings``.
+        channels: stimulation channels.
+        dt_s: control period (s).
+    """
+
+    def __init__(self, settings: SensingSettings, channels: int, dt_s: float) -> None:
+        self.settings, self.channels, self.dt_s = settings, channels, dt_s
+        self._queue: deque[np.ndarray] = deque()
+        self._bias_deg = 0.0
+
+    def reset(self) -> None:
+        """A new episode: nothing in flight, no bias."""
+        self._queue = deque(np.zeros(self.channels) for _ in range(self.settings.delay_steps))
+        self._bias_deg = 0.0
+
+    def deliver(self, applied: np.ndarray, time_s: float) -> np.ndarray:
+        """What reaches the muscles this period: the intensity applied ``delay_steps`` periods ago, times the
+        efficacy at ``time_s``, within [0, 1]."""
+        self._queue.append(np.asarray(applied, dtype=np.float64))
+        delayed = self._queue.popleft()
+        if not self.settings.gain_drift_per_min:
+            return delayed
+        return np.clip(delayed * efficacy_gain(time_s, self.settings.gain_drift_per_min), 0.0, 1.0)
+
+    def sense(self, values: np.ndarray, index: int, rng: np.random.Generator) -> np.ndarray:
+        """``values`` with the noisy, biased reading of entry ``index`` (the angle, deg); the bias takes one
+        random-walk step of ``dt_s``. Draws from ``rng`` only for the imperfections that are on."""
+        s = self.settings
+        if not (s.angle_noise_deg or s.bias_drift_deg_per_sqrt_s):
+            return values
+        if s.bias_drift_deg_per_sqrt_s:
+            self._bias_deg += s.bias_drift_deg_per_sqrt_s * math.sqrt(self.dt_s) * float(rng.standard_normal())
+        noise = s.angle_noise_deg * float(rng.standard_normal()) if s.angle_noise_deg else 0.0
+        sensed = np.array(values, dtype=np.float64)
+        sensed[index] += self._bias_deg + noise
+        return sensed

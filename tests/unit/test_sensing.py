@@ -1,0 +1,70 @@
+"""A person's sensing and actuation imperfections in the arm env: IMU noise and drift, delay, efficacy drift."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from fesrl.envs.scenarios import make_env
+from fesrl.plants.person import nominal_person
+from fesrl.plants.sensing import GAIN_LIMITS, Sensing, SensingSettings, efficacy_gain
+
+HOLD = {"trajectory": [[0.0, 40.0], [6.0, 40.0]]}
+
+
+def run(sensing: SensingSettings, seed: int = 3, intensity: float = 0.3) -> tuple[np.ndarray, np.ndarray, list]:
+    """Observed angles, true angles and the infos of a 6 s constant-intensity vertical episode."""
+    person = nominal_person()
+    env = make_env("vertical", person=type(person)(**{**person.__dict__, "sensing": sensing}))
+    obs, _ = env.reset(seed=seed, options=HOLD)
+    observed, true, infos = [], [], []
+    for _ in range(60):
+        obs, _, _, _, info = env.step(np.array([intensity]))
+        observed.append(float(obs[0]))
+        true.append(float(np.degrees(env.unwrapped.plant.data.qpos[0])))
+        infos.append(info)
+    return np.array(observed), np.array(true), infos
+
+
+def test_the_nominal_person_has_none_and_the_env_is_the_plant() -> None:
+    assert not nominal_person().sensing.active
+    observed, true, _ = run(SensingSettings())
+    assert observed == pytest.approx(true, abs=1e-4)  # float32 observation of the plant's own angle
+
+
+def test_imu_noise_has_its_rms_and_the_same_seed_gives_the_same_noise() -> None:
+    observed, true, _ = run(SensingSettings(angle_noise_deg=1.5))
+    assert np.sqrt(np.mean((observed - true) ** 2)) == pytest.approx(1.5, rel=0.3)
+    again, _, _ = run(SensingSettings(angle_noise_deg=1.5))
+    assert again == pytest.approx(observed)
+    other, _, _ = run(SensingSettings(angle_noise_deg=1.5), seed=4)
+    assert not np.allclose(other - true, observed - true)
+
+
+def test_a_delay_shifts_the_muscles_response_by_whole_control_periods() -> None:
+    _, _, now = run(SensingSettings())
+    _, _, late = run(SensingSettings(delay_steps=2))
+    activation_now = np.array([i["activation"].max() for i in now])
+    activation_late = np.array([i["activation"].max() for i in late])
+    assert activation_late[:2] == pytest.approx([0.0, 0.0])  # nothing reaches the muscles for 2 periods
+    assert activation_late[2:] == pytest.approx(activation_now[:-2])
+    assert np.array([i["stimulation_applied"][0] for i in late]) == pytest.approx(0.3)  # the device sent it at once
+
+
+def test_the_efficacy_drifts_linearly_within_its_limits() -> None:
+    assert efficacy_gain(0.0, 0.02) == 1.0 and efficacy_gain(60.0, 0.02) == pytest.approx(1.02)
+    assert efficacy_gain(1e6, 0.02) == GAIN_LIMITS[1] and efficacy_gain(1e6, -0.02) == GAIN_LIMITS[0]
+    sensing = Sensing(SensingSettings(gain_drift_per_min=-0.1), channels=1, dt_s=0.1)
+    sensing.reset()
+    assert sensing.deliver(np.array([0.5]), 300.0) == pytest.approx([0.25])  # 5 min at -10 %/min: half
+
+
+@pytest.mark.parametrize(
+    ("values", "message"),
+    [({"angle_noise_deg": -1.0}, "angle_noise_deg"), ({"delay_steps": 1.5}, "delay_steps"),
+     ({"delay_steps": 9}, "delay_steps"), ({"gain_drift_per_min": 1.0}, "gain_drift_per_min"),
+     ({"bias_drift_deg_per_sqrt_s": 2.0}, "bias_drift")],
+)  # fmt: skip
+def test_bad_settings_are_refused(values: dict, message: str) -> None:
+    with pytest.raises(ValueError, match=message):
+        SensingSettings(**values)
