@@ -12,6 +12,9 @@
    (``checkpoints/pretrained.pt``), or the PID tuned by CMA-ES (``pid_gains.yaml``).
 5. SAC-GRU only: fine-tuned for ``scenario.finetune.episodes`` episodes on the person (``checkpoints/latest.pt``).
 
+``stimulator=sim`` runs the same recipe, stage for stage, against a simulated volunteer (``person``, e.g.
+``person=population person.seed=3``) at full simulation speed, with no devices; its model is ``person=nominal``.
+
 Each finished stage is recorded in ``session.json`` (``fesrl.session_progress``); after a stop, ``fesrl run
 scenario=real resume=<run dir>`` (with the same device overrides) continues at the first unfinished one.
 
@@ -45,6 +48,7 @@ from fesrl.envs.identification import ArmFit, identify_arm
 from fesrl.envs.scenarios import REAL_MODEL_SCENARIO, make_env, scenario_defaults
 from fesrl.envs.tasks import arm_task
 from fesrl.logging.run_record import RunRecord, TrainingLog, read_record, write_json_atomic, write_record
+from fesrl.plants.arm import ArmPlant
 from fesrl.plants.hardware import AngleSample, HardwareError, HardwarePlant, first_line
 from fesrl.runner.build import env_kwargs, load_sac, new_sac
 from fesrl.runner.controllers import controller_kind
@@ -59,6 +63,10 @@ from fesrl.termination import EXIT_TERMINATED, terminate
 
 MODEL_SCENARIO = REAL_MODEL_SCENARIO
 """The simulated scenario a person's arm is identified as (pre-training, PID gains, test trajectories)."""
+MODEL_PERSON = "nominal"
+"""The prior model of a simulated session's volunteer (``stimulator=sim``, where ``person`` is the volunteer):
+identification fits its strength and threshold (``fesrl.envs.identification`` varies the nominal person's), and the
+controller is prepared on the fitted model."""
 
 # --- devices -----------------------------------------------------------------------------------------------------
 class ImuAngleSource:
@@ -176,10 +184,51 @@ def hardware_plant(
             imu.close()
 
 
-def real_env(cfg: DictConfig, plant: HardwarePlant, episode_s: float | None = None) -> FesEnv:
-    """The vertical task on the person, with the config's safety-gate limits."""
+class SimulatedPerson(ArmPlant):
+    """The volunteer of a simulated session (``stimulator=sim``): the vertical arm of the config's ``person``, at
+    full simulation speed; nothing to stop between episodes and no real-time loop to time."""
+
+    def stop(self) -> None:
+        """Stimulation off between episodes: nothing to do, the next step applies what it is given."""
+
+    def timing(self) -> None:
+        """No real-time loop: no jitter statistics (``metrics.json`` has ``timing: null``)."""
+        return None
+
+
+@contextlib.contextmanager
+def session_plant(cfg: DictConfig, run_dir: Path, progress: SessionProgress) -> Iterator[Any]:
+    """The person of this session: the devices (``hardware_plant``) or, with ``stimulator=sim``, a
+    ``SimulatedPerson`` of ``person`` (closed after)."""
+    if cfg.stimulator.name != "sim":
+        with hardware_plant(cfg, run_dir, progress) as plant:
+            yield plant
+        return
+    from fesrl.plants.person import person_from_mapping
+
+    values = OmegaConf.to_container(cfg.person, resolve=True)
+    assert isinstance(values, dict)
+    person = person_from_mapping(values)
+    print(f"simulated session: {person.name} (person=...), the model is person={MODEL_PERSON}")
+    plant = SimulatedPerson(MODEL_SCENARIO, person, random_initial_fitness=1.0)
+    try:
+        yield plant
+    finally:
+        plant.close()
+
+
+def timing_of(plant: Any) -> dict[str, Any] | None:
+    """The real-time loop's jitter statistics of a session's plant (None for a simulated person)."""
+    stats = plant.timing()
+    return None if stats is None else stats.as_dict()
+
+
+def real_env(cfg: DictConfig, plant: Any, episode_s: float | None = None) -> FesEnv:
+    """The vertical task on the person, with the config's safety-gate limits (and, for a simulated person, its
+    sensing imperfections: ``person.sensing``)."""
     env_cfg = cfg.scenario.env
     defaults = scenario_defaults(MODEL_SCENARIO)
+    sensing = plant.person.sensing if isinstance(plant, SimulatedPerson) else None
     return FesEnv(
         plant,
         arm_task(MODEL_SCENARIO, float(env_cfg.error_scale), float(env_cfg.stimulation_change_weight)),
@@ -191,12 +240,14 @@ def real_env(cfg: DictConfig, plant: HardwarePlant, episode_s: float | None = No
             None if cfg.stimulator.max_slew_per_s is None else float(cfg.stimulator.max_slew_per_s),
         ),
         observation_bounds=defaults.observation_bounds,
+        sensing=sensing,
     )
 
 
 def model_env_kwargs(cfg: DictConfig, fit: ArmFit | None = None) -> dict[str, Any]:
-    """``make_env`` keyword arguments of the simulated model of the person (the fitted one when given)."""
-    return {**env_kwargs(cfg), **(fit.env_overrides() if fit is not None else {})}
+    """``make_env`` keyword arguments of the simulated model of the person (``MODEL_PERSON``; the fitted one when
+    given)."""
+    return {**env_kwargs(model_config(cfg)), **(fit.env_overrides() if fit is not None else {})}
 
 
 # --- the session -------------------------------------------------------------------------------------------------
@@ -238,9 +289,15 @@ def calibrate_and_identify(
 
 
 def model_config(cfg: DictConfig) -> DictConfig:
-    """``cfg`` as the simulated model of the person: ``scenario.name`` is the model's (PID gains, tuning)."""
+    """``cfg`` as the simulated model of the person: ``scenario.name`` is the model's (PID gains, tuning) and
+    ``person`` the prior model: on hardware the config's ``person``, in a simulated session ``MODEL_PERSON`` (its
+    ``person`` is the volunteer)."""
+    from fesrl.plants.person import preset_values
+
     model = cfg.copy()
     OmegaConf.update(model, "scenario.name", MODEL_SCENARIO)
+    if cfg.stimulator.name == "sim":  # `person` is the simulated volunteer; on hardware it is the model itself
+        OmegaConf.update(model, "person", preset_values(MODEL_PERSON), merge=False)
     return model
 
 
@@ -303,7 +360,7 @@ def pretrain_and_finetune(cfg: DictConfig, fit: ArmFit, env: FesEnv, run_dir: Pa
     return record()
 
 
-def train_on(cfg: DictConfig, plant: HardwarePlant, run_dir: Path, progress: SessionProgress) -> RunRecord:
+def train_on(cfg: DictConfig, plant: Any, run_dir: Path, progress: SessionProgress) -> RunRecord:
     """Calibrate, identify, prepare the controller on the fitted model, fine-tune SAC-GRU on the person; the
     stages ``progress`` has finished are not run again."""
     env = real_env(cfg, plant, episode_s=float(cfg.scenario.finetune.episode_s))
@@ -314,13 +371,13 @@ def train_on(cfg: DictConfig, plant: HardwarePlant, run_dir: Path, progress: Ses
     else:
         metrics = prepare_pid(cfg, fit, run_dir, progress)
     plant.stop()
-    return replace(metrics, scenario="real", identification=fit.as_dict(), timing=plant.timing().as_dict())
+    return replace(metrics, scenario="real", identification=fit.as_dict(), timing=timing_of(plant))
 
 
 def command_train_real(cfg: DictConfig, run_dir: Path) -> RunRecord:
     """Calibrate, identify, prepare the controller and (SAC) fine-tune it on the person."""
     progress = session_progress(cfg, run_dir)
-    with hardware_plant(cfg, run_dir, progress) as plant:
+    with session_plant(cfg, run_dir, progress) as plant:
         record = train_on(cfg, plant, run_dir, progress)
     write_record(run_dir, record)
     return record
@@ -332,17 +389,17 @@ def real_controller(cfg: DictConfig, env: FesEnv, run_dir: Path | None = None) -
     return kind.build(model_config(cfg), env) if run_dir is None else kind.trained(run_dir, env, MODEL_SCENARIO)
 
 
-def eval_on(cfg: DictConfig, plant: HardwarePlant, run_dir: Path, trained_in: Path | None = None) -> RunRecord:
+def eval_on(cfg: DictConfig, plant: Any, run_dir: Path, trained_in: Path | None = None) -> RunRecord:
     """The test trajectories on the person; ``trained_in``: a run directory whose controller to use."""
     env = real_env(cfg, plant)
     results = evaluate(cfg, real_controller(cfg, env, trained_in), run_dir, env)
     print(results_table(results, cfg.controller.name, "real"))
-    return RunRecord("eval", "real", cfg.controller.name, int(cfg.seed), eval=results, timing=plant.timing().as_dict())
+    return RunRecord("eval", "real", cfg.controller.name, int(cfg.seed), eval=results, timing=timing_of(plant))
 
 
 def command_eval_real(cfg: DictConfig, run_dir: Path) -> RunRecord:
     """The test trajectories on the person with the config's controller."""
-    with hardware_plant(cfg, run_dir) as plant:
+    with session_plant(cfg, run_dir, SessionProgress()) as plant:
         record = eval_on(cfg, plant, run_dir)
     write_record(run_dir, record)
     return record
@@ -352,7 +409,7 @@ def command_run_real(cfg: DictConfig, run_dir: Path) -> RunRecord:
     """One session with the person: train (calibrate, identify, prepare, fine-tune), then evaluate."""
     started = time.perf_counter()
     progress = session_progress(cfg, run_dir)
-    with hardware_plant(cfg, run_dir, progress) as plant:
+    with session_plant(cfg, run_dir, progress) as plant:
         trained = train_on(cfg, plant, run_dir, progress)
         write_record(run_dir, trained)
         evaluated = eval_on(cfg, plant, run_dir, trained_in=run_dir)

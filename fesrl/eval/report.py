@@ -56,9 +56,10 @@ PID_NOTE = (
 
 
 def controller_order(labels: Sequence[str]) -> list[str]:
-    """RL controllers (sorted) first, then the PID sources."""
+    """RL controllers (sorted) first, then the PID sources, then the PID variants (sorted)."""
     pid = [label for label in (PID_SHIPPED, PID_TUNED) if label in labels]
-    return sorted(set(labels) - set(pid)) + pid
+    variants = sorted(label for label in set(labels) - set(pid) if label.startswith("pid"))
+    return sorted(set(labels) - set(pid) - set(variants)) + pid + variants
 
 
 def numbers(evaluations: Sequence[Evaluation], key: str) -> list[float]:

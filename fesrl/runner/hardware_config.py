@@ -16,11 +16,18 @@ HARDWARE_STIMULATORS = ("rehastim1", "rehastim2")
 
 
 def check_real(cfg: DictConfig) -> None:
-    """Checks of a ``scenario=real`` config, before any device is opened."""
-    if cfg.stimulator.name not in HARDWARE_STIMULATORS:
-        raise ConfigError(f"scenario=real needs stimulator=rehastim1|rehastim2, not stimulator={cfg.stimulator.name}")
+    """Checks of a ``scenario=real`` config, before any device is opened; ``stimulator=sim`` (a simulated session:
+    ``person`` is the volunteer) needs no device settings."""
+    if cfg.stimulator.name not in (*HARDWARE_STIMULATORS, "sim"):
+        raise ConfigError(f"scenario=real needs stimulator=rehastim1|rehastim2|sim, not {cfg.stimulator.name}")
     if cfg.command == "tune":
         raise ConfigError("scenario=real: `fesrl train scenario=real controller=pid` tunes on the fitted model")
+    require_number(cfg, "scenario.finetune.episodes", low=0, integer=True)
+    require_number(cfg, "scenario.finetune.episode_s", low=0.0, low_open=True)
+    require_number(cfg, "scenario.identification.max_evaluations", low=1, integer=True)
+    calibration_schedule(cfg)
+    if cfg.stimulator.name == "sim":
+        return
     for key in ("stimulator.port", "scenario.sensor.upper_arm_port", "scenario.sensor.forearm_port"):
         value = OmegaConf.select(cfg, key)
         if not isinstance(value, str) or not value:
@@ -30,11 +37,7 @@ def check_real(cfg: DictConfig) -> None:
     require_number(cfg, "scenario.sensor.rate_hz", low=0.0, low_open=True)
     require_number(cfg, "scenario.sensor.max_sample_age_s", low=0.0, low_open=True)
     require_number(cfg, "scenario.sensor.timeout_s", low=0.0, low_open=True)
-    require_number(cfg, "scenario.finetune.episodes", low=0, integer=True)
-    require_number(cfg, "scenario.finetune.episode_s", low=0.0, low_open=True)
-    require_number(cfg, "scenario.identification.max_evaluations", low=1, integer=True)
     require_number(cfg, "stimulator.max_session_s", low=0.0, low_open=True, optional=True)
-    calibration_schedule(cfg)
     stimulator_settings(cfg)
     for key in ("stimulator.port", "scenario.sensor.upper_arm_port", "scenario.sensor.forearm_port"):
         value = str(OmegaConf.select(cfg, key))

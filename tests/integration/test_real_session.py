@@ -234,8 +234,30 @@ def test_closing_the_emulator_ends_the_session_with_one_line_and_a_complete_log(
 def test_a_simulated_scenario_refuses_a_hardware_stimulator():
     proc = subprocess.run([*FESRL, "eval", "controller=pid", "stimulator=rehastim1"], capture_output=True, text=True)
     assert proc.returncode == 2 and "scenario=real" in proc.stderr and len(proc.stderr.splitlines()) == 1
-    proc = subprocess.run([*FESRL, "eval", "controller=pid", "scenario=real"], capture_output=True, text=True)
-    assert proc.returncode == 2 and "rehastim1|rehastim2" in proc.stderr
+    proc = subprocess.run([*FESRL, "eval", "controller=pid", "scenario=real", "stimulator=nope"], capture_output=True,
+                          text=True)  # fmt: skip
+    assert proc.returncode == 2 and "unknown stimulator option 'nope'" in proc.stderr
+
+
+def test_a_simulated_session_runs_the_same_recipe_on_a_drawn_person_without_devices(tmp_path):
+    run_dir = tmp_path / "run"
+    csv = trajectory_csv(tmp_path, 3.0)
+    args = [*FESRL, "run", "scenario=real", "stimulator=sim", "person=population", "person.seed=1003",
+            *SHORT_SESSION, "scenario.identification.max_evaluations=60", f"task.trajectory={csv}",
+            f"hydra.run.dir={run_dir}"]  # fmt: skip
+    proc = subprocess.run(args, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "simulated session: population-1003" in proc.stdout
+    metrics = json.loads((run_dir / "metrics.json").read_text())
+    assert metrics["train"]["phases"] == {"pretrain": 2, "finetune": 2}
+    assert metrics.get("timing") is None and metrics["eval"]["trajectory"]["rmse"] < 40.0  # no real-time loop
+    fit = metrics["identification"]
+    assert fit["rmse_deg"] < fit["initial_rmse_deg"]  # the fitted nominal model replays the drawn person better
+    calibration = read_episode(run_dir / "episodes" / "calibration.mcap")
+    assert calibration.complete and calibration.current_ma is None  # simulated: no device currents
+    progress = json.loads((run_dir / "session.json").read_text())
+    assert progress["identification"] and progress["prepared"] and progress["evaluated"]
+    assert not progress["imu_calibration"]  # no IMUs to calibrate
 
 
 @pytest.mark.parametrize("protocol", ["rehastim2"])

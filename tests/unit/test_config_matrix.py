@@ -36,8 +36,8 @@ def composed(overrides: list[str]) -> DictConfig:
 
 def expected_refusal(scenario: str, stimulator: str) -> str | None:
     """The start of the one-line error the check gives, or ``None`` for a valid combination."""
-    if scenario == "real" and stimulator not in HARDWARE_STIMULATORS:
-        return "scenario=real needs stimulator=rehastim1|rehastim2"
+    if scenario == "real" and stimulator not in (*HARDWARE_STIMULATORS, "sim"):
+        return "scenario=real needs stimulator=rehastim1|rehastim2|sim"
     if scenario != "real" and stimulator in HARDWARE_STIMULATORS:
         return f"stimulator={stimulator} drives a person"
     return None

@@ -1,8 +1,11 @@
 # A person: one stimulation channel on the biceps through a RehaStim (stimulator=rehastim1|rehastim2), elbow angle
 # from two BNO055 IMUs. The controller is prepared on the vertical arm model fitted to the person (fesrl/real_session.py).
-# Without hardware: run `fesrl emulate stimulator=rehastim1` and paste the overrides it prints.
+# Without hardware: run `fesrl emulate stimulator=rehastim1` and paste the overrides it prints, or run the same recipe
+# against a simulated person at full speed: stimulator=sim person=population person.seed=K (no devices, no ptys).
 name: real
-env:                         # the simulated model of the person (person=...) used for pre-training / PID tuning
+env:                         # the model of the person (`person`, with its two identified values: strength and
+                             # threshold) used for pre-training / PID tuning; with stimulator=sim, `person` is the
+                             # simulated volunteer and the model is person=nominal
   control_period_s: 0.02     # 50 Hz real-time loop on the monotonic clock
   episode_s: 90.0            # random pre-training episodes in simulation
   error_scale: 2.0           # deg of tracking error that cost one reward unit
