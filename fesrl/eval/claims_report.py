@@ -80,6 +80,8 @@ def pattern_lines(groups: Mapping[tuple[str, str], Mapping[str, Sequence[Evaluat
             continue
         profiles, centres = {}, None
         for label, evaluations in sorted(by_label.items()):
+            if "[" in label and not label.endswith("[action_pattern=cycling_selection]"):
+                continue  # the default controllers (and a masked SAC-GRU); other variants are in the tables
             centres, per_seed, _ = pattern_profiles(evaluations)
             if len(per_seed):
                 profiles[label] = per_seed

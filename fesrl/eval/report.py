@@ -210,9 +210,10 @@ def trajectory_section(scenario: str, trajectory: str, by_controller: dict[str, 
     unit = str(next(iter(by_controller.values()))[0].metrics.get("unit", ""))
     lines = [f"### {scenario} / {trajectory}", "", *metric_table(by_controller, unit), "",
              *paired_table(by_controller, unit), ""]  # fmt: skip
-    seed = figure_seed(by_controller)
+    plain = {label: evals for label, evals in by_controller.items() if "[" not in label}  # variants: tables only
+    seed = figure_seed(plain or by_controller)
     logs = []
-    for label in controller_order(list(by_controller)):
+    for label in controller_order(list(plain or by_controller)):
         chosen = min(by_controller[label], key=lambda e: (e.seed != seed, e.seed))
         subtitle = f"seed {chosen.seed}, RMSE {chosen.metrics['rmse']:.2f} {unit}"
         logs.append((label, chosen.mcap, subtitle))
@@ -223,7 +224,8 @@ def trajectory_section(scenario: str, trajectory: str, by_controller: dict[str, 
     notes.extend(problems)
     if png is not None:
         which = f"seed {seed}" if seed is not None else "each controller's lowest seed (no seed common to all)"
-        lines += [f"![{scenario} {trajectory}](figures/{png.name}) ", f"Tracking, {which} (also as SVG).", ""]
+        lines += [f"![{scenario} {trajectory}](figures/{png.name}) ", f"Tracking, {which} (also as SVG); "
+                  "controllers with other settings (`[...]`) are in the tables only.", ""]  # fmt: skip
     return lines
 
 
