@@ -164,9 +164,9 @@ def test_fesrl_recover_refuses_what_is_not_mcap_with_one_line(tmp_path: Path) ->
 
 
 def test_a_killed_fesrl_eval_is_recovered_by_fesrl_recover_on_its_run_directory(tmp_path: Path) -> None:
-    """The real command, killed while it writes an evaluation episode (a 2 h trajectory: minutes of wall time)."""
+    """The real command, killed while it writes an evaluation episode (a 1 h trajectory: over a minute of wall time)."""
     csv = tmp_path / "long.csv"
-    csv.write_text("time_s,target\n0,40\n3600,80\n7200,40\n")
+    csv.write_text("time_s,target\n0,40\n1800,80\n3600,40\n")  # an hour: the longest trajectory accepted
     run_dir = tmp_path / "run"
     episode = run_dir / "episodes" / "eval_long.mcap"
     proc = subprocess.Popen([FESRL, "eval", "controller=pid", f"task.trajectory={csv}", f"hydra.run.dir={run_dir}"],
