@@ -156,8 +156,9 @@ def session_hint(cfg: DictConfig, run_dir: Path) -> str:
 def terminated(cfg: DictConfig | None = None, run_dir: Path | None = None) -> None:
     """One line for a SIGTERM (stimulation is off and logs are finished by now), and exit code 143."""
     message = "fesrl: terminated (SIGTERM); stimulation stopped, episode logs finished"
-    if cfg is not None and run_dir is not None and cfg.scenario.name == "real" and session_hint(cfg, run_dir):
-        message += session_hint(cfg, run_dir)
+    hint = session_hint(cfg, run_dir) if cfg is not None and run_dir is not None else ""
+    if hint:
+        message += hint
     elif cfg is not None and run_dir is not None and cfg.command in ("train", "run"):
         if (run_dir / "checkpoints" / "latest.pt").is_file():
             message += f"; continue with: fesrl {cfg.command} resume={run_dir}"
@@ -249,7 +250,7 @@ def sweep_jobs(overrides: list[str]) -> list[list[str]]:
         fail(str(error).strip().splitlines()[0])
     except ValueError:  # range()/interval(): the basic sweeper expands them itself
         return []
-    return []
+    raise AssertionError("unreachable: fail() exits")
 
 
 def report(args: list[str]) -> None:

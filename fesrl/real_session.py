@@ -261,9 +261,9 @@ def calibrate_and_identify(
 
     if progress is not None and progress.identification:
         saved = json.loads((run_dir / "identification.json").read_text())
-        fit = ArmFit(**{k: v for k, v in saved.items() if k != "wall_s"})
+        fields = {k: v for k, v in saved.items() if k != "wall_s"}
         print(f"identification: reused from {run_dir / 'identification.json'}")
-        return replace(fit, evaluations=int(fit.evaluations))
+        return ArmFit(**{**fields, "evaluations": int(fields["evaluations"])})
 
     schedule = calibration_schedule(cfg).intensities(env.dt)
     duration = len(schedule) * env.dt

@@ -119,7 +119,7 @@ def episode_fitness(
     tv_weight: float = 0.0,
 ) -> float:
     """Fitness (deg or RPM) of one random training episode of ``scenario`` seeded ``seed`` under a PID of
-    ``gains``: its RMSE, plus ``change_penalty`` when ``tv_weight > 0`` (``error_scale`` from ``env_kwargs``).
+    ``gains``: its RMSE, plus ``change_penalty`` when ``tv_weight > 0`` (``error_scale``: the env's task's).
 
     ``rested``: start the way the test trajectories do (rested muscles, the default initial state) instead of the
     env's random initial state; the random trajectory is then drawn here from ``seed`` with the env's settings.
@@ -134,8 +134,7 @@ def episode_fitness(
     env = _WORKER_ENVS[key]
     controller = PidController(scenario, PidGains.from_array(gains), dt_s=env.unwrapped.dt, config=config)
     episode = run_episode(env, controller, seed=seed, options=training_episode_options(env, seed, rested))
-    error_scale = float(env_kwargs.get("error_scale", env.unwrapped.task.error_scale))
-    value = episode.rmse + change_penalty(episode.stimulation, tv_weight, error_scale)
+    value = episode.rmse + change_penalty(episode.stimulation, tv_weight, env.unwrapped.task.error_scale)
     return value if math.isfinite(value) else FAILED_RMSE
 
 
