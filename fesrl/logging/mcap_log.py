@@ -103,7 +103,7 @@ class EpisodeWriter:
     """Writes one episode to an MCAP file; use as a context manager or call ``close()``.
 
     Args:
-        path: Output file, overwritten.
+        path: Output file, overwritten; removed again if the header cannot be written.
         metadata: Run settings as strings (scenario, controller, seed, resolved config as YAML).
         max_chunk_age_s: Wall-clock age (s) after which the open chunk is closed and flushed to the OS at
             the next write; bounds what a SIGKILL can lose. ``math.inf`` leaves chunking to size alone.
@@ -143,8 +143,9 @@ class EpisodeWriter:
             self._writer.start(library="fesrl")
             self._writer.add_metadata(METADATA_NAME, metadata)
             self._writer.flush()  # header and metadata reach the OS before the first step
-        except BaseException:
+        except BaseException:  # e.g. SIGTERM raised mid-header: leave no half-written file behind
             self._file.close()
+            Path(path).unlink(missing_ok=True)
             raise
 
     def __enter__(self) -> EpisodeWriter:

@@ -19,7 +19,7 @@ from .test_cli import FESRL, fesrl
 from .test_cli_sac import TINY
 
 LONG_CSV = "time_s,target\n0,40\n1800,80\n3600,40\n"  # an hour: the longest trajectory accepted
-"""Two hours of targets: an evaluation that runs for minutes of wall time, so a signal lands mid-episode."""
+"""An hour of targets: an evaluation that runs for minutes of wall time, so a signal lands mid-episode."""
 
 
 def start(*args: str, cwd: Path) -> subprocess.Popen[str]:
@@ -109,7 +109,11 @@ def test_a_preempted_train_exits_143_and_resumes_to_completion(tmp_path: Path) -
     assert code == 143, lines
     assert len(lines) == 1 and f"continue with: fesrl train resume={run_dir}" in lines[0], lines
     episodes = sorted((run_dir / "episodes").glob("*.mcap"))
-    assert episodes and all(opens_in_make_reader(p) > 0 for p in episodes)  # every log finished
+    # Every log finished (summary and footer): a seeking reader opens each one. The episode the signal interrupted
+    # may hold no message yet, when SIGTERM lands between opening its log and its first step.
+    messages = [opens_in_make_reader(p) for p in episodes]
+    assert episodes and all(read_episode(p).complete for p in episodes)
+    assert all(count > 0 for count in messages[:-1]), messages
     done = torch.load(run_dir / "checkpoints" / "latest.pt", weights_only=False)["counters"]["episodes_done"]
     history = json.loads((run_dir / "metrics.json").read_text())["train"]["history"]
     assert [row["episode"] for row in history] == list(range(done))  # checkpoint and training log agree
