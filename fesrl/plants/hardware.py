@@ -1,8 +1,10 @@
 """A person's limb as a plant: a stimulator, an elbow-angle source and a fixed-rate real-time clock.
 
-``apply(stimulation, dt_s)`` sends the (already gated) intensities to the stimulator, waits for the next tick of
-the loop clock, and measures the newest angle sample. Every failure path stops the stimulator before it raises:
-a stale angle reading (older than ``max_sample_age_s``), a lost device, an operator stop, any exception.
+``apply(stimulation, dt_s)`` holds the (already gated) intensities for ``dt_s``: a whole number of ticks of the
+loop clock (``loop_period_s``, 50 Hz), each of which sends them to the stimulator, waits for the tick, checks for an
+operator stop and measures the newest angle sample. So the controller may act at 10 Hz (the simulated arm's rate)
+while the safety checks run at 50 Hz. Every failure path stops the stimulator before it raises: a stale angle
+reading (older than ``max_sample_age_s``), a lost device, an operator stop, any exception.
 
 The stimulator and the angle source are injected (``StimulatorDevice``, ``AngleSource``): the drivers live in
 ``fesrl.stim`` and ``fesrl.sensors``, and this layer never imports them.
@@ -88,10 +90,10 @@ class HardwarePlant:
     Args:
         stimulator: the stimulator driver (applies its own device limits too).
         angle_source: the elbow-angle source.
-        control_period_s: the loop period in s (0.02 s: 50 Hz).
+        loop_period_s: the hardware loop's tick in s (0.02 s: 50 Hz); ``apply`` takes whole numbers of ticks.
         channel_names: one name per stimulation channel.
         max_sample_age_s: a sample older than this at a tick is stale, in s.
-        clock: the loop clock (default: a ``FixedRateClock`` at ``control_period_s``).
+        clock: the loop clock (default: a ``FixedRateClock`` at ``loop_period_s``).
         stop_event: set by an operator (key or signal handler) to stop at the next tick.
     """
 
@@ -101,7 +103,7 @@ class HardwarePlant:
         self,
         stimulator: StimulatorDevice,
         angle_source: AngleSource,
-        control_period_s: float,
+        loop_period_s: float,
         channel_names: tuple[str, ...] = ("biceps",),
         max_sample_age_s: float = 0.1,
         clock: FixedRateClock | None = None,
@@ -111,12 +113,14 @@ class HardwarePlant:
             raise ValueError(f"max_sample_age_s must be > 0, got {max_sample_age_s}")
         self.stimulator = stimulator
         self.angle_source = angle_source
-        self.control_period_s = float(control_period_s)
+        if not loop_period_s > 0:
+            raise ValueError(f"loop_period_s must be > 0, got {loop_period_s}")
+        self.loop_period_s = float(loop_period_s)
         self.channel_names = tuple(channel_names)
         self.channel_muscles = tuple((name,) for name in self.channel_names)
         self.muscle_names = self.channel_names  # muscles are not observed separately on a person
         self.max_sample_age_s = float(max_sample_age_s)
-        self.clock = clock or FixedRateClock(self.control_period_s)
+        self.clock = clock or FixedRateClock(self.loop_period_s)
         self.stop_event = stop_event or threading.Event()
         self.current_ma = np.zeros(len(self.channel_names))
         self.sample: AngleSample | None = None
@@ -135,19 +139,28 @@ class HardwarePlant:
         return self._measurement()
 
     def apply(self, stimulation: np.ndarray, dt_s: float) -> Measurement:
-        """Send ``stimulation`` now, wait for the next tick, and measure."""
-        if not math.isclose(dt_s, self.control_period_s, rel_tol=1e-6):
-            self.stop()
-            raise HardwareError(f"control period {dt_s} s differs from the hardware loop's {self.control_period_s} s")
-        self._check_operator()
-        if not self.stimulator.is_stimulating:
-            self._guarded(self.stimulator.start)  # the first step of an episode (reset stops stimulation)
-        self.current_ma = np.asarray(self._guarded(self.stimulator.set_intensity, stimulation), dtype=np.float64)
-        self.clock.wait()
-        self._check_operator()
-        previous, self.sample = self.sample, self._fresh_sample()
-        self._update_velocity(previous, self.sample)
+        """Hold ``stimulation`` for ``dt_s`` (``ticks(dt_s)`` loop ticks, each sending it, checking and measuring);
+        the measurement of the last tick."""
+        for _ in range(self.ticks(dt_s)):
+            self._check_operator()
+            if not self.stimulator.is_stimulating:
+                self._guarded(self.stimulator.start)  # the first step of an episode (reset stops stimulation)
+            self.current_ma = np.asarray(self._guarded(self.stimulator.set_intensity, stimulation), dtype=np.float64)
+            self.clock.wait()
+            self._check_operator()
+            previous, self.sample = self.sample, self._fresh_sample()
+            self._update_velocity(previous, self.sample)
         return self._measurement()
+
+    def ticks(self, dt_s: float) -> int:
+        """Loop ticks in a control period of ``dt_s`` s; one that is not a whole number of them stops stimulation
+        and raises ``HardwareError``."""
+        ticks = round(dt_s / self.loop_period_s)
+        if ticks < 1 or not math.isclose(dt_s, ticks * self.loop_period_s, rel_tol=1e-6):
+            self.stop()
+            raise HardwareError(f"control period {dt_s} s is not a whole number of the hardware loop's "
+                                f"{self.loop_period_s} s ticks")  # fmt: skip
+        return ticks
 
     def close(self) -> None:
         """Stop the stimulator and release both devices (safe to call twice)."""

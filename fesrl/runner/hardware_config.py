@@ -32,6 +32,11 @@ def check_real(cfg: DictConfig) -> None:
         value = OmegaConf.select(cfg, key)
         if not isinstance(value, str) or not value:
             raise ConfigError(f"{key}={value!r} must be a port path or URL")
+    loop = require_number(cfg, "scenario.loop_period_s", low=0.0, low_open=True, high=1.0)
+    period = float(cfg.scenario.env.control_period_s)
+    if round(period / loop) < 1 or abs(period / loop - round(period / loop)) > 1e-6:
+        raise ConfigError(f"scenario.env.control_period_s={period} must be a whole number of "
+                          f"scenario.loop_period_s={loop} ticks")  # fmt: skip
     require_number(cfg, "scenario.sensor.reference_angle_deg", low=0.0, high=130.0)
     require_number(cfg, "scenario.sensor.calibration_samples", low=1, integer=True)
     require_number(cfg, "scenario.sensor.rate_hz", low=0.0, low_open=True)

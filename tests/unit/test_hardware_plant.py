@@ -128,9 +128,50 @@ def test_operator_stop_is_honoured_at_the_next_tick():
     assert len(stim.sent) == 1
 
 
-def test_wrong_control_period_is_refused():
+def test_a_control_period_that_is_not_whole_ticks_is_refused():
     plant, stim, _, _ = make_plant()
     plant.reset(np.random.default_rng(0), randomize=False)
-    with pytest.raises(HardwareError, match="control period"):
-        plant.apply(np.array([0.3]), 0.1)
+    for period in (0.03, 0.01, 0.0):
+        with pytest.raises(HardwareError, match="whole number"):
+            plant.apply(np.array([0.3]), period)
     assert not stim.sent
+
+
+def test_a_10_hz_action_is_held_over_five_50_hz_ticks_each_sent_and_measured():
+    plant, stim, _, _ = make_plant()
+    plant.reset(np.random.default_rng(0), randomize=False)
+    for _ in range(10):
+        m = plant.apply(np.array([0.4]), 0.1)
+    assert len(stim.sent) == 50 and all(sent == pytest.approx([0.4]) for sent in stim.sent)
+    assert m.time_s == pytest.approx(1.0) and m.values[0] == pytest.approx(40.0, abs=0.01)
+    assert plant.timing().ticks == 50
+
+
+def test_a_stale_angle_stops_stimulation_mid_hold():
+    """The safety checks run at every 50 Hz tick, not once per 10 Hz action."""
+    plant, stim, angles, clock = make_plant()
+    plant.reset(np.random.default_rng(0), randomize=False)
+    plant.apply(np.array([0.3]), 0.1)
+    angles.frozen = AngleSample(50.0, clock.t, {})
+    sent = len(stim.sent)
+    with pytest.raises(StaleSensorError, match="old"):
+        plant.apply(np.array([0.3]), 0.2)  # ten ticks; the reading is stale after five
+    assert len(stim.sent) - sent == 6 and plant.current_ma == pytest.approx([0.0])
+
+
+def test_an_operator_stop_mid_hold_ends_it_at_the_next_tick():
+    event = threading.Event()
+    plant, stim, _, _ = make_plant()
+    plant.stop_event = event
+    plant.reset(np.random.default_rng(0), randomize=False)
+    send = stim.set_intensity
+
+    def send_then_stop(intensity: np.ndarray) -> np.ndarray:
+        if len(stim.sent) == 2:
+            event.set()
+        return send(intensity)
+
+    stim.set_intensity = send_then_stop  # type: ignore[method-assign]
+    with pytest.raises(OperatorStop):
+        plant.apply(np.array([0.3]), 0.1)
+    assert len(stim.sent) == 3 and not stim.is_stimulating

@@ -6,10 +6,13 @@ name: real
 env:                         # the model of the person (`person`, with its two identified values: strength and
                              # threshold) used for pre-training / PID tuning; with stimulator=sim, `person` is the
                              # simulated volunteer and the model is person=nominal
-  control_period_s: 0.02     # 50 Hz real-time loop on the monotonic clock
+  control_period_s: 0.1      # the controller acts at 10 Hz, as on the simulated arm; each action is held over
+                             # whole ticks of the hardware loop (loop_period_s) (docs/sim_to_real.md)
   episode_s: 90.0            # random pre-training episodes in simulation
   error_scale: 2.0           # deg of tracking error that cost one reward unit
   stimulation_change_weight: 2.0
+loop_period_s: 0.02          # 50 Hz hardware loop on the monotonic clock: each tick re-sends the held intensity,
+                             # checks the angle's age and the operator's stop
 sensor:
   upper_arm_port: /dev/ttyUSB1   # BNO055 on the upper arm (UART, 115200 8N1)
   forearm_port: /dev/ttyUSB2     # BNO055 on the forearm
