@@ -295,12 +295,17 @@ def recover(args: list[str]) -> None:
 
 
 def emulate(args: list[str]) -> None:
-    """``fesrl emulate``: compose the ``stimulator`` group with the overrides, then serve until SIGINT/SIGTERM."""
+    """``fesrl emulate``: compose the ``stimulator`` group with the overrides, then serve until SIGINT/SIGTERM.
+
+    A preset person (``stimulator.emulator.person``) inverts the client's current mapping of the emulated channel:
+    ``stimulator.current_min_ma``, ``current_max_ma`` and ``pulse_width_us`` of its entry in ``stimulator.channels``.
+    """
     import signal
 
     from hydra import compose, initialize_config_module
 
-    from fesrl.emulate import PROTOCOLS, PersonConfig, serve
+    from fesrl.emulate import DEFAULT_CALIBRATION, PROTOCOLS, PersonConfig, serve
+    from fesrl.stim.current import CurrentCalibration
 
     overrides, flags = split_arguments(args)
     if any(flag in ("-h", "--help") for flag in flags):
@@ -323,12 +328,25 @@ def emulate(args: list[str]) -> None:
         person = PersonConfig(**settings)
     except (TypeError, ValueError) as error:
         fail(f"stimulator.emulator: {error}")
+    stim, calibration = cfg.stimulator, DEFAULT_CALIBRATION
+    if person.person is not None:
+        channels = list(stim.channels)
+        if person.channel not in channels:
+            fail(f"stimulator.emulator.channel={person.channel} is not one of stimulator.channels {channels}")
+        i = channels.index(person.channel)
+        try:
+            calibration = CurrentCalibration(float(stim.current_min_ma[i]), float(stim.current_max_ma[i]),
+                                             stim.pulse_width_us[i])  # fmt: skip
+            if not calibration.pulse_width_us > 0:
+                raise ValueError(f"pulse_width_us must be > 0, got {calibration.pulse_width_us}")
+        except (IndexError, TypeError, ValueError) as error:
+            fail(f"stimulator: channel {person.channel}'s calibration: {error}")
 
     def terminate(signum: int, frame: object) -> None:
         raise KeyboardInterrupt  # serve() closes the ptys and says so
 
     signal.signal(signal.SIGTERM, terminate)
-    serve(str(cfg.stimulator.name), person, None if duration_s is None else float(duration_s))
+    serve(str(cfg.stimulator.name), person, None if duration_s is None else float(duration_s), calibration)
 
 
 def split_arguments(args: list[str]) -> tuple[list[str], list[str]]:

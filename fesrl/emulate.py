@@ -4,11 +4,15 @@ The stimulator's output (current, pulse width per channel) drives the simulated 
 elbow angle moves the two sensors' orientations, which the BNO055 emulators serve. A client cannot tell it from
 hardware at the byte level: ``fesrl train scenario=real`` runs against it unchanged.
 
-The person (``PersonConfig``) differs from the default model in strength, motor threshold, saturation current
-and fatigue rate, so identification has something to find. How current becomes recruitment (an assumption, stated
-so it can be questioned): recruitment grows linearly with pulse charge ``current * pulse_width`` between the
-person's threshold and saturation charges, measured at ``reference_pulse_width_us``; the pulse frequency does not
-change force (the arm is stimulated at fused-tetanus rates, 30-50 Hz).
+The person (``PersonConfig``) is either a preset of the ``person`` group (``person="population", person_seed=K``:
+the same person K as ``scenario=real stimulator=sim person=population person.seed=K``, with its sensing
+imperfections; ``fesrl.emulate_person``), or, with ``person=None``, the legacy emulated person: the nominal one with
+its strength, motor threshold, saturation current and fatigue rate changed, so identification has something to
+find. How current becomes recruitment for the legacy person (an assumption, stated so it can be questioned):
+recruitment grows linearly with pulse charge ``current * pulse_width`` between the person's threshold and
+saturation charges, measured at ``reference_pulse_width_us``; the pulse frequency does not change force (the arm is
+stimulated at fused-tetanus rates, 30-50 Hz). A preset person instead gets back the client's normalised intensity
+(``fesrl.emulate_person.intensity_from_output``) and applies its own recruitment curve to it.
 """
 
 from __future__ import annotations
@@ -18,21 +22,27 @@ import sys
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
+from fesrl.emulate_person import ServedImperfections, check_person_seed, intensity_from_output, served_person
 from fesrl.physiology.recruitment import Recruitment
 from fesrl.plants.arm import ArmPlant
-from fesrl.plants.person import nominal_person
+from fesrl.plants.person import Person, nominal_person
 from fesrl.plants.realtime import FixedRateClock
 from fesrl.sensors.elbow_angle import quat_from_axis_angle
 from fesrl.sensors.emulated import ArmPose, Bno055Emulator, PtyBno055Server
+from fesrl.stim.current import CurrentCalibration
 from fesrl.stim.emulator import ChannelOutput, PtyDeviceServer, ScienceMode1Device, ScienceMode2Device
 
 PROTOCOLS = ("rehastim1", "rehastim2")
 ARM_TIMESTEP_S = 0.002
 """MuJoCo timestep of ``myoelbow_1dof6muscles`` as shipped, in s."""
+LEGACY_FIELDS = ("strength", "threshold_ma", "saturation_ma", "fatigue_rate")
+"""The legacy emulated person's numbers: left at their defaults when a preset ``person`` is served."""
+DEFAULT_CALIBRATION = CurrentCalibration(10.0, 40.0, 300)
+"""``_rehastim_base.yaml``'s ``current_min_ma``, ``current_max_ma`` (mA) and ``pulse_width_us`` (us)."""
 
 
 @dataclass(frozen=True)
@@ -40,6 +50,8 @@ class PersonConfig:
     """The emulated volunteer.
 
     Attributes:
+        person: a ``person`` preset to serve (``nominal``, ``population``), or ``None`` for the legacy person below.
+        person_seed: which person of a population preset (``person.seed``), also the seed of its angle noise.
         strength: multiplies the nominal person's reachable fraction: 1 is the default simulated arm.
         threshold_ma: motor threshold, the current where recruitment starts, in mA at the reference pulse width.
         saturation_ma: current of full recruitment, in mA at the reference pulse width.
@@ -51,6 +63,8 @@ class PersonConfig:
         forearm_misalignment_deg: the forearm sensor's mounting error, a rotation about its x axis, in deg.
     """
 
+    person: str | None = None
+    person_seed: int = 1000
     strength: float = 1.0
     threshold_ma: float = 14.0
     saturation_ma: float = 40.0
@@ -73,6 +87,25 @@ class PersonConfig:
             raise ValueError(f"step_s must be a multiple of {ARM_TIMESTEP_S} s up to 0.02 s, got {self.step_s}")
         if not 1 <= self.channel <= 8:
             raise ValueError(f"channel must be 1-8, got {self.channel}")
+        check_person_seed(self.person_seed)
+        if self.person is not None:
+            defaults = {f.name: f.default for f in fields(PersonConfig)}
+            changed = [name for name in LEGACY_FIELDS if getattr(self, name) != defaults[name]]
+            if changed:
+                raise ValueError(f"person={self.person} conflicts with {', '.join(changed)} (the legacy person's "
+                                 "numbers): leave them at their defaults, or set person=null")  # fmt: skip
+            self.served()  # an unknown preset is refused here
+
+    def served(self) -> Person | None:
+        """The preset ``Person`` served (``None``: the legacy person); raises ``ValueError``."""
+        return None if self.person is None else served_person(self.person, self.person_seed)
+
+    def describe(self) -> str:
+        """Which person this is, in one line (``population-1003``, or the legacy person's numbers)."""
+        if self.person is not None:
+            return served_person(self.person, self.person_seed).name
+        numbers = " ".join(f"{name}={getattr(self, name)}" for name in LEGACY_FIELDS)
+        return f"emulated ({numbers} at {self.reference_pulse_width_us:g} us)"
 
 
 def recruitment_drive(output: ChannelOutput, person: PersonConfig) -> float:
@@ -100,6 +133,53 @@ def person_plant(person: PersonConfig) -> ArmPlant:
     return ArmPlant("vertical", body)
 
 
+class EmulatedArm:
+    """The person's arm stepped by one channel's output: what the emulator's simulation thread runs, in process
+    (no threads, no ptys), on a simulation clock of ``config.step_s`` per ``step``.
+
+    A preset person is ``ArmPlant("vertical", person)`` (as the simulated session's ``SimulatedPerson``) fed the
+    client's intensity (``intensity_from_output``) through the person's delay and efficacy drift; the angle served
+    carries its IMU noise and bias (``fesrl.emulate_person``). The legacy person: ``person_plant`` fed
+    ``recruitment_drive``, the angle served as it is.
+
+    Args:
+        config: the person.
+        calibration: the client's calibration of ``config.channel`` (mA, mA, us), inverted for a preset person.
+    """
+
+    def __init__(self, config: PersonConfig, calibration: CurrentCalibration = DEFAULT_CALIBRATION) -> None:
+        if not calibration.pulse_width_us > 0:
+            raise ValueError(f"pulse_width_us must be > 0, got {calibration.pulse_width_us}")
+        self.config, self.calibration = config, calibration
+        self.person = config.served()
+        if self.person is None:
+            self.plant, self.imperfections = person_plant(config), None
+        else:
+            self.plant = ArmPlant("vertical", self.person, random_initial_fitness=1.0)
+            self.imperfections = ServedImperfections(self.person.sensing, config.step_s, config.person_seed)
+        self.rest_angle_deg = float(self.plant.reset(np.random.default_rng(0), randomize=False).values[0])
+        self.true_angle_deg = self.rest_angle_deg
+        self.drive = 0.0
+        """What the plant was last fed: recruitment drive (legacy) or normalised intensity (preset), in [0, 1]."""
+        self.time_s = 0.0
+        self.first_on_s: float | None = None
+
+    def step(self, output: ChannelOutput) -> float:
+        """Advance ``config.step_s`` s under ``output``; the elbow angle the IMUs serve now, in deg."""
+        if output.active and self.first_on_s is None:
+            self.first_on_s = self.time_s
+        if self.imperfections is None:
+            self.drive = recruitment_drive(output, self.config)
+        else:
+            since_s = None if self.first_on_s is None else self.time_s - self.first_on_s
+            self.drive = self.imperfections.deliver(intensity_from_output(output, self.calibration), since_s)
+        self.true_angle_deg = float(self.plant.apply(np.array([self.drive]), self.config.step_s).values[0])
+        self.time_s += self.config.step_s
+        if self.imperfections is None:
+            return self.true_angle_deg
+        return self.imperfections.sense(self.true_angle_deg)
+
+
 class EmulatedPerson:
     """The person, the stimulator and the IMUs, all running in background threads until ``close()``.
 
@@ -107,6 +187,8 @@ class EmulatedPerson:
         protocol: ``rehastim1`` (ScienceMode 1) or ``rehastim2`` (ScienceMode 2, with its 1200 ms watchdog).
         person: the volunteer.
         on_event: called with one line of text for every stimulation on/off change (from the simulation thread).
+        calibration: the client's calibration of ``person.channel`` (``stimulator.current_min_ma``,
+            ``current_max_ma``, ``pulse_width_us``), which a preset person's emulator inverts.
 
     Attributes:
         stimulator_path, upper_arm_path, forearm_path: the three pty paths for the clients.
@@ -114,14 +196,19 @@ class EmulatedPerson:
     """
 
     def __init__(
-        self, protocol: str, person: PersonConfig | None = None, on_event: Callable[[str], None] | None = None
+        self,
+        protocol: str,
+        person: PersonConfig | None = None,
+        on_event: Callable[[str], None] | None = None,
+        calibration: CurrentCalibration = DEFAULT_CALIBRATION,
     ) -> None:
         if protocol not in PROTOCOLS:
             raise ValueError(f"unknown protocol {protocol!r}; choose one of {', '.join(PROTOCOLS)}")
         self.person = person or PersonConfig()
         self.on_event = on_event
-        self.plant = person_plant(self.person)
-        self.rest_angle_deg = float(self.plant.reset(np.random.default_rng(0), randomize=False).values[0])
+        self.arm = EmulatedArm(self.person, calibration)
+        self.plant = self.arm.plant
+        self.rest_angle_deg = self.arm.rest_angle_deg
         tilt = quat_from_axis_angle((1.0, 0.0, 0.0), math.radians(self.person.upper_arm_tilt_deg))
         mount = quat_from_axis_angle((1.0, 0.0, 0.0), math.radians(self.person.forearm_misalignment_deg))
         self.pose = ArmPose(self.rest_angle_deg, upper_arm_q=tilt, forearm_mount_q=mount)
@@ -145,7 +232,7 @@ class EmulatedPerson:
 
     @property
     def drive(self) -> float:
-        """Current recruitment drive in [0, 1]."""
+        """What the arm is fed now, in [0, 1] (``EmulatedArm.drive``)."""
         with self._lock:
             return self._drive
 
@@ -165,11 +252,9 @@ class EmulatedPerson:
         was_active = False
         while not self._closing.is_set():
             output = self.stimulator.output()[index]
-            drive = recruitment_drive(output, self.person)
-            measurement = self.plant.apply(np.array([drive]), step_s)
-            self.pose.angle_deg = float(measurement.values[0])
+            self.pose.angle_deg = self.arm.step(output)
             with self._lock:
-                self._drive = drive
+                self._drive = self.arm.drive
             if output.active != was_active:
                 was_active = output.active
                 self._event(output, time.monotonic())
@@ -199,7 +284,12 @@ class EmulatedPerson:
         self.close()
 
 
-def serve(protocol: str, person: PersonConfig, duration_s: float | None = None) -> None:
+def serve(
+    protocol: str,
+    person: PersonConfig,
+    duration_s: float | None = None,
+    calibration: CurrentCalibration = DEFAULT_CALIBRATION,
+) -> None:
     """``fesrl emulate``: print the device paths (the stimulator's alone on the first line), run until stopped.
 
     Stops on SIGINT/SIGTERM (the caller maps SIGTERM to ``SystemExit``) or after ``duration_s`` s.
@@ -208,10 +298,14 @@ def serve(protocol: str, person: PersonConfig, duration_s: float | None = None) 
     def say(line: str) -> None:
         print(line, flush=True)
 
-    with EmulatedPerson(protocol, person, on_event=say) as emulated:
+    with EmulatedPerson(protocol, person, on_event=say, calibration=calibration) as emulated:
+        c = calibration
         say(emulated.stimulator_path)
         say(f"imu upper_arm {emulated.upper_arm_path} forearm {emulated.forearm_path}")
-        say(f"rest elbow angle {emulated.rest_angle_deg:.2f} deg ({protocol}, person {person})")
+        mapping = "" if person.person is None else (
+            f": intensity 0-1 is {c.current_min_ma:g}-{c.current_max_ma:g} mA at {c.pulse_width_us} us")  # fmt: skip
+        say(f"person {person.describe()} on channel {person.channel}{mapping}")
+        say(f"rest elbow angle {emulated.rest_angle_deg:.2f} deg ({protocol})")
         say(f"overrides: {emulated.client_overrides()}")
         deadline = math.inf if duration_s is None else time.monotonic() + duration_s
         try:

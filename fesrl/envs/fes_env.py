@@ -80,7 +80,8 @@ class FesEnv(gym.Env):
         observation_bounds: tuple[tuple[float, ...], tuple[float, ...]] | None = None,
         sensing: SensingSettings | None = None,
     ) -> None:
-        check_control_period(control_period_s, getattr(plant, "timestep_s", None))
+        timestep_s = getattr(plant, "timestep_s", None)  # a MuJoCo plant's physics step; None on hardware
+        check_control_period(control_period_s, timestep_s)
         if not episode_s >= control_period_s:
             raise ValueError(f"episode_s must be >= control_period_s ({control_period_s}), got {episode_s}")
         self.plant = plant
@@ -103,7 +104,9 @@ class FesEnv(gym.Env):
         self.time_s = 0.0
         self._steps_left = 0
         self._previous_applied = np.zeros(len(self.channel_names))
-        self._sensing = None if sensing is None or not sensing.active else Sensing(sensing, n_ch, self.dt)
+        self._sensing = None
+        if sensing is not None and sensing.active:
+            self._sensing = Sensing(sensing, n_ch, self.dt, resolution_s=timestep_s or self.dt)
 
     # --- gymnasium API --------------------------------------------------------------------------------------
     def reset(
@@ -151,7 +154,9 @@ class FesEnv(gym.Env):
         if self._sensing is None:
             measurement = self.plant.apply(applied, self.dt)
         else:  # the person's imperfections: a delay and an efficacy drift in, a noisy biased angle out
-            measurement = self._sensed(self.plant.apply(self._sensing.deliver(applied, self.time_s), self.dt))
+            for delivered, seconds in self._sensing.deliver(applied, self.time_s):
+                measurement = self.plant.apply(delivered, seconds)
+            measurement = self._sensed(measurement)
         self._step_index += 1
         self.time_s = self._step_index * self.dt
         self._steps_left -= 1

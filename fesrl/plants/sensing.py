@@ -26,14 +26,15 @@ class SensingSettings:
         angle_noise_deg: RMS of white noise on the measured elbow angle (deg); IMU angles: 0.5-2 deg.
         bias_drift_deg_per_sqrt_s: random-walk bias on the angle: its standard deviation after t seconds is this
             times ``sqrt(t)`` (deg per sqrt(s)).
-        delay_steps: control periods between a stimulation command and its effect on the muscles (0-2).
+        delay_s: time between a stimulation command and its effect on the muscles, in s (electromechanical delay
+            plus sensing and transport latency); any value, not only whole control periods.
         gain_drift_per_min: the stimulation's efficacy changes by this fraction per minute of the episode
             (``1 + drift * t / 60``, within ``GAIN_LIMITS``).
     """
 
     angle_noise_deg: float = 0.0
     bias_drift_deg_per_sqrt_s: float = 0.0
-    delay_steps: int = 0
+    delay_s: float = 0.0
     gain_drift_per_min: float = 0.0
 
     def __post_init__(self) -> None:
@@ -41,16 +42,15 @@ class SensingSettings:
             raise ValueError(f"angle_noise_deg must be in [0, 10] deg, got {self.angle_noise_deg}")
         if not 0.0 <= self.bias_drift_deg_per_sqrt_s <= 1.0:
             raise ValueError(f"bias_drift_deg_per_sqrt_s must be in [0, 1], got {self.bias_drift_deg_per_sqrt_s}")
-        delay = self.delay_steps
-        if isinstance(delay, bool) or not isinstance(delay, int) or not 0 <= delay <= 5:
-            raise ValueError(f"delay_steps must be an integer in 0-5, got {self.delay_steps!r}")
+        if isinstance(self.delay_s, bool) or not 0.0 <= self.delay_s <= 0.5:
+            raise ValueError(f"delay_s must be in [0, 0.5] s, got {self.delay_s!r}")
         if not -0.2 <= self.gain_drift_per_min <= 0.2:
             raise ValueError(f"gain_drift_per_min must be in [-0.2, 0.2], got {self.gain_drift_per_min}")
 
     @property
     def active(self) -> bool:
         """Whether any imperfection is on (all zero: the env is the plant itself)."""
-        return bool(self.angle_noise_deg or self.bias_drift_deg_per_sqrt_s or self.delay_steps
+        return bool(self.angle_noise_deg or self.bias_drift_deg_per_sqrt_s or self.delay_s
                     or self.gain_drift_per_min)  # fmt: skip
 
 
@@ -60,32 +60,43 @@ def efficacy_gain(time_s: float, gain_drift_per_min: float) -> float:
 
 
 class Sensing:
-    """One episode's imperfections: the stimulation queue (``delay_steps``) and the angle's bias.
+    """One episode's imperfections: the stimulation in flight (``delay_s``) and the angle's bias.
+
+    A delay of ``n`` whole control periods plus a fraction ``f`` of one (``f`` rounded to ``resolution_s``, the
+    plant's physics step) means that in each period the muscles get the command of ``n + 1`` periods ago for ``f``
+    seconds, then the command of ``n`` periods ago for the rest.
 
     Args:
         settings: the person's ``SensingSettings``.
         channels: stimulation channels.
         dt_s: control period (s).
+        resolution_s: the shortest segment of a period the plant can apply (s): its physics step.
     """
 
-    def __init__(self, settings: SensingSettings, channels: int, dt_s: float) -> None:
+    def __init__(self, settings: SensingSettings, channels: int, dt_s: float, resolution_s: float = 0.002) -> None:
         self.settings, self.channels, self.dt_s = settings, channels, dt_s
+        whole = math.floor(settings.delay_s / dt_s + 1e-9)
+        fraction = round((settings.delay_s - whole * dt_s) / resolution_s) * resolution_s
+        if fraction >= dt_s - 1e-12:
+            whole, fraction = whole + 1, 0.0
+        self.whole_periods, self.fraction_s = whole, fraction
         self._queue: deque[np.ndarray] = deque()
         self._bias_deg = 0.0
 
     def reset(self) -> None:
         """A new episode: nothing in flight, no bias."""
-        self._queue = deque(np.zeros(self.channels) for _ in range(self.settings.delay_steps))
+        self._queue = deque(np.zeros(self.channels) for _ in range(self.whole_periods + 1))
         self._bias_deg = 0.0
 
-    def deliver(self, applied: np.ndarray, time_s: float) -> np.ndarray:
-        """What reaches the muscles this period: the intensity applied ``delay_steps`` periods ago, times the
-        efficacy at ``time_s``, within [0, 1]."""
+    def deliver(self, applied: np.ndarray, time_s: float) -> list[tuple[np.ndarray, float]]:
+        """What reaches the muscles this period, as ``(intensity, seconds)`` segments summing to ``dt_s``: the
+        commands of ``delay_s`` ago, times the efficacy at ``time_s``, within [0, 1]."""
         self._queue.append(np.asarray(applied, dtype=np.float64))
-        delayed = self._queue.popleft()
-        if not self.settings.gain_drift_per_min:
-            return delayed
-        return np.clip(delayed * efficacy_gain(time_s, self.settings.gain_drift_per_min), 0.0, 1.0)
+        older = self._queue.popleft()  # n + 1 periods ago
+        newer = self._queue[0]  # n periods ago (``applied`` itself when n = 0)
+        segments = [(older, self.fraction_s), (newer, self.dt_s - self.fraction_s)]
+        gain = efficacy_gain(time_s, self.settings.gain_drift_per_min) if self.settings.gain_drift_per_min else None
+        return [(u if gain is None else np.clip(u * gain, 0.0, 1.0), s) for u, s in segments if s > 0.0]
 
     def sense(self, values: np.ndarray, index: int, rng: np.random.Generator) -> np.ndarray:
         """``values`` with the noisy, biased reading of entry ``index`` (the angle, deg); the bias takes one

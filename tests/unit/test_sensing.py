@@ -43,7 +43,7 @@ def test_imu_noise_has_its_rms_and_the_same_seed_gives_the_same_noise() -> None:
 
 def test_a_delay_shifts_the_muscles_response_by_whole_control_periods() -> None:
     _, _, now = run(SensingSettings())
-    _, _, late = run(SensingSettings(delay_steps=2))
+    _, _, late = run(SensingSettings(delay_s=0.2))
     activation_now = np.array([i["activation"].max() for i in now])
     activation_late = np.array([i["activation"].max() for i in late])
     assert activation_late[:2] == pytest.approx([0.0, 0.0])  # nothing reaches the muscles for 2 periods
@@ -51,18 +51,41 @@ def test_a_delay_shifts_the_muscles_response_by_whole_control_periods() -> None:
     assert np.array([i["stimulation_applied"][0] for i in late]) == pytest.approx(0.3)  # the device sent it at once
 
 
+def test_a_delay_shorter_than_a_period_splits_it_between_the_old_and_the_new_command() -> None:
+    sensing = Sensing(SensingSettings(delay_s=0.04), channels=1, dt_s=0.1, resolution_s=0.002)
+    sensing.reset()
+    first = sensing.deliver(np.array([0.5]), 0.0)
+    assert [x for u, s in first for x in (float(u[0]), s)] == pytest.approx([0.0, 0.04, 0.5, 0.06])
+    second = sensing.deliver(np.array([0.2]), 0.1)
+    assert [x for u, s in second for x in (float(u[0]), s)] == pytest.approx([0.5, 0.04, 0.2, 0.06])
+    late = Sensing(SensingSettings(delay_s=0.13), channels=1, dt_s=0.1)  # a period and 30 ms
+    late.reset()
+    assert [s for _, s in late.deliver(np.array([0.5]), 0.0)] == pytest.approx([0.03, 0.07])
+    assert [float(u[0]) for u, _ in late.deliver(np.array([0.7]), 0.1)] == pytest.approx([0.0, 0.5])
+
+
+def test_a_fractional_delay_lags_the_response_in_the_env() -> None:
+    _, _, now = run(SensingSettings())
+    _, _, late = run(SensingSettings(delay_s=0.04))
+    activation_now = np.array([i["activation"].max() for i in now])
+    activation_late = np.array([i["activation"].max() for i in late])
+    assert 0.0 < activation_late[0] < activation_now[0]  # 60 of the first 100 ms stimulated
+    assert np.all(activation_late[:5] < activation_now[:5])
+
+
 def test_the_efficacy_drifts_linearly_within_its_limits() -> None:
     assert efficacy_gain(0.0, 0.02) == 1.0 and efficacy_gain(60.0, 0.02) == pytest.approx(1.02)
     assert efficacy_gain(1e6, 0.02) == GAIN_LIMITS[1] and efficacy_gain(1e6, -0.02) == GAIN_LIMITS[0]
     sensing = Sensing(SensingSettings(gain_drift_per_min=-0.1), channels=1, dt_s=0.1)
     sensing.reset()
-    assert sensing.deliver(np.array([0.5]), 300.0) == pytest.approx([0.25])  # 5 min at -10 %/min: half
+    [(delivered, seconds)] = sensing.deliver(np.array([0.5]), 300.0)
+    assert delivered == pytest.approx([0.25]) and seconds == 0.1  # 5 min at -10 %/min: half
 
 
 @pytest.mark.parametrize(
     ("values", "message"),
-    [({"angle_noise_deg": -1.0}, "angle_noise_deg"), ({"delay_steps": 1.5}, "delay_steps"),
-     ({"delay_steps": 9}, "delay_steps"), ({"gain_drift_per_min": 1.0}, "gain_drift_per_min"),
+    [({"angle_noise_deg": -1.0}, "angle_noise_deg"), ({"delay_s": -0.01}, "delay_s"),
+     ({"delay_s": 0.9}, "delay_s"), ({"gain_drift_per_min": 1.0}, "gain_drift_per_min"),
      ({"bias_drift_deg_per_sqrt_s": 2.0}, "bias_drift")],
 )  # fmt: skip
 def test_bad_settings_are_refused(values: dict, message: str) -> None:

@@ -28,5 +28,5 @@ legs:                       # the 18-muscle cycling legs
 sensing:                    # between the arm and the controller (fesrl.plants.sensing); all 0: none
   angle_noise_deg: 0.0      # RMS white noise on the IMU elbow angle (deg)
   bias_drift_deg_per_sqrt_s: 0.0  # random-walk bias of the angle (deg per sqrt(s))
-  delay_steps: 0            # control periods before a stimulation command acts
+  delay_s: 0.0              # time before a stimulation command acts (s)
   gain_drift_per_min: 0.0   # stimulation efficacy change per minute of an episode (fraction)

@@ -21,5 +21,5 @@ population:                                   # dotted path in the person: {low,
   activation_time_constant_s: {low: 0.15, high: 0.4}               # T_a around the nominal 0.26 s
   sensing.angle_noise_deg: {low: 0.5, high: 2.0}                   # IMU angle noise, RMS
   sensing.bias_drift_deg_per_sqrt_s: {low: 0.0, high: 0.06}        # up to ~1.5 deg of drift in 10 min
-  sensing.delay_steps: {low: 0, high: 2}                           # 0, 1 or 2 control periods (integer draw)
+  sensing.delay_s: {low: 0.0, high: 0.04}                          # 0-2 ticks of the 50 Hz hardware loop (s)
   sensing.gain_drift_per_min: {low: -0.02, high: 0.02}             # up to +-12% by the end of a 6-min test

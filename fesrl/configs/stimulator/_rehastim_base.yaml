@@ -12,7 +12,12 @@ max_intensity: 1.0           # safety gate: normalised ceiling per channel, in (
 max_slew_per_s: 2.0          # safety gate: largest intensity change per s (null: none)
 max_session_s: 1800.0        # stimulation stops and the session ends after this long (s)
 emulator:                    # `fesrl emulate`: the emulated person behind this device (fesrl.emulate.PersonConfig)
-  strength: 1.0              # x the nominal person's reachable fraction (person.arm.reachable_fraction)
+  person: null               # null: the legacy person below; or a person preset (nominal, population) with its
+                             # recruitment over intensity (current_min_ma..current_max_ma at pulse_width_us) and
+                             # its sensing (IMU noise and drift, delay, efficacy drift; fesrl/emulate_person.py)
+  person_seed: 1000          # person=population: person.seed of `person=population person.seed=K` (the same person)
+  strength: 1.0              # legacy person (keep these four at their defaults with a preset person):
+                             # x the nominal person's reachable fraction (person.arm.reachable_fraction)
   threshold_ma: 14.0         # motor threshold at 300 us (mA)
   saturation_ma: 40.0        # full recruitment at 300 us (mA)
   fatigue_rate: 1.0          # x the nominal person's Riener fatigue speed
