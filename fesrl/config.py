@@ -134,6 +134,9 @@ def check_sac(cfg: DictConfig) -> None:
     """Checks of the SAC controllers' training settings (the agent's own config validates the rest)."""
     require_number(cfg, "controller.train.episodes", low=1, integer=True)
     require_number(cfg, "controller.train.checkpoint_every", low=1, integer=True)
+    person = cfg.controller.train.get("person")
+    if person is not None and person != "population":
+        raise ConfigError(f"controller.train.person={person!r} must be null or population")
     require_file(cfg, "controller.checkpoint")
 
 

@@ -50,7 +50,7 @@ from fesrl.envs.tasks import arm_task
 from fesrl.logging.run_record import RunRecord, TrainingLog, read_record, write_json_atomic, write_record
 from fesrl.plants.arm import ArmPlant
 from fesrl.plants.hardware import AngleSample, HardwareError, HardwarePlant, first_line
-from fesrl.runner.build import env_kwargs, load_sac, new_sac
+from fesrl.runner.build import env_kwargs, envs_across_persons, load_sac, new_sac
 from fesrl.runner.controllers import controller_kind
 from fesrl.runner.episodes import logged_episode, run_metadata
 from fesrl.runner.evaluation import evaluate, results_table
@@ -167,7 +167,7 @@ def hardware_plant(
             except errors as error:
                 raise HardwareError(f"IMU: {first_line(error)}") from error
             plant = HardwarePlant(
-                stimulator, ImuAngleSource(imu), float(cfg.scenario.env.control_period_s),
+                stimulator, ImuAngleSource(imu), float(cfg.scenario.loop_period_s),
                 max_sample_age_s=float(sensor.max_sample_age_s), stop_event=stop_event,
             )  # fmt: skip
             yield plant
@@ -319,6 +319,7 @@ def pretrain_and_finetune(cfg: DictConfig, fit: ArmFit, env: FesEnv, run_dir: Pa
 
     torch.set_num_threads(1)
     model = make_env(MODEL_SCENARIO, **model_env_kwargs(cfg, fit))
+    across = envs_across_persons(cfg, model_env_kwargs(cfg, fit), MODEL_SCENARIO)  # drawn persons, fitted values
     pretrain_episodes = int(cfg.controller.train.episodes)
     history: dict[str, list[dict[str, float]]] = {"pretrain": [], "finetune": []}
     checkpoint = run_dir / "checkpoints" / "latest.pt"
@@ -345,7 +346,7 @@ def pretrain_and_finetune(cfg: DictConfig, fit: ArmFit, env: FesEnv, run_dir: Pa
 
     if agent.episodes_done < pretrain_episodes:
         train_loop(cfg, model, agent, run_dir, pretrain_episodes, history["pretrain"], phase="pretrain",
-                   on_checkpoint=log)  # fmt: skip
+                   on_checkpoint=log, env_for_episode=across)  # fmt: skip
         agent.save(run_dir / "checkpoints" / "pretrained.pt")
         record_progress(run_dir, prepared=True)
     finetune_episodes = int(cfg.scenario.finetune.episodes)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -29,6 +30,35 @@ def build_env(cfg: DictConfig) -> FesEnv:
         return make_env(cfg.scenario.name, **env_kwargs(cfg))
     except (ValueError, TypeError) as error:
         raise ConfigError(f"scenario {cfg.scenario.name}: {error}") from None
+
+
+TRAINING_PERSON_SEED_BASE = 1_000_000
+"""``person.seed`` of training-across-persons episode ``e`` of a run with seed ``s``: ``BASE + 10_000 * s + e``, never
+one of the held-out evaluation persons (``fesrl.plants.population.HELD_OUT_SEEDS``)."""
+
+
+def training_person_seed(run_seed: int, episode: int) -> int:
+    """The drawn person of one training episode (``TRAINING_PERSON_SEED_BASE``)."""
+    return TRAINING_PERSON_SEED_BASE + 10_000 * run_seed + episode
+
+
+def envs_across_persons(cfg: DictConfig, kwargs: dict[str, Any], scenario: str) -> Callable[[int], FesEnv] | None:
+    """``controller.train.person=population``: for each training episode, ``scenario``'s env (``make_env`` with
+    ``kwargs``) on a freshly drawn person of the population's ranges; ``kwargs``' single person values (e.g. an
+    identified strength and threshold) stay on top of every drawn person. None for ``controller.train.person=null``."""
+    from fesrl.plants.person import preset_values
+
+    choice = cfg.controller.train.get("person")
+    if choice is None:
+        return None
+    ranges = preset_values(str(choice))
+    seed = int(cfg.seed)
+
+    def env_for(episode: int) -> FesEnv:
+        person = {**ranges, "seed": training_person_seed(seed, episode)}
+        return make_env(scenario, **{**kwargs, "person": person})
+
+    return env_for
 
 
 def pid_config(cfg: DictConfig) -> PidConfig:

@@ -14,7 +14,7 @@ from tqdm import tqdm
 
 from fesrl.envs.fes_env import FesEnv
 from fesrl.logging.run_record import RunRecord, TrainingLog, read_record, write_record
-from fesrl.runner.build import build_env, load_sac, new_sac
+from fesrl.runner.build import build_env, env_kwargs, envs_across_persons, load_sac, new_sac
 from fesrl.runner.episodes import logged_episode, run_metadata
 from fesrl.termination import deferred
 
@@ -40,7 +40,8 @@ def train_sac(cfg: DictConfig, run_dir: Path) -> RunRecord:
     else:
         agent = new_sac(cfg, env)
     started = time.perf_counter()
-    train_loop(cfg, env, agent, run_dir, int(cfg.controller.train.episodes), history)
+    across = envs_across_persons(cfg, env_kwargs(cfg), str(cfg.scenario.name))
+    train_loop(cfg, env, agent, run_dir, int(cfg.controller.train.episodes), history, env_for_episode=across)
     record = write_training_log(run_dir, cfg, history)
     assert record.train is not None
     record.train.wall_s = time.perf_counter() - started
@@ -65,26 +66,31 @@ def train_loop(
     on_checkpoint: Callable[[], None] | None = None,
     after_episode: Callable[[], None] | None = None,
     checkpoint_every: int | None = None,
+    env_for_episode: Callable[[int], FesEnv] | None = None,
 ) -> None:
     """Train ``agent`` on ``env`` until it has done ``episodes`` episodes, appending rows to ``history``.
 
     Each episode is logged to ``episodes/<phase>_<n>.mcap``; ``after_episode()`` runs before its learning phase
     (hardware: stop stimulating while the agent learns). Every ``controller.train.checkpoint_every`` episodes (and at
     the end; ``checkpoint_every`` overrides it) ``checkpoints/latest.pt`` and the training log are written, or
-    ``on_checkpoint()`` is called instead.
+    ``on_checkpoint()`` is called instead. ``env_for_episode(n)``, if given, is episode ``n``'s env instead of ``env``
+    (training across persons: ``fesrl.runner.build.envs_across_persons``).
     """
     every = int(cfg.controller.train.checkpoint_every if checkpoint_every is None else checkpoint_every)
     # disable=None: tqdm turns itself off when stderr is not a terminal (a pipe, a log file, a batch job)
     bar = tqdm(range(agent.episodes_done, episodes), desc=phase, disable=None if cfg.progress else True, leave=False)
     for episode in bar:
         episode_start = time.perf_counter()
+        episode_env = env if env_for_episode is None else env_for_episode(episode)
         result = logged_episode(
-            env, agent, run_dir / "episodes" / f"{phase}_{episode:04d}.mcap",
+            episode_env, agent, run_dir / "episodes" / f"{phase}_{episode:04d}.mcap",
             run_metadata(cfg, phase=phase, episode=str(episode)),
             seed=train_episode_seed(int(cfg.seed), episode), explore=True,
         )  # fmt: skip
         if after_episode is not None:
             after_episode()
+        if episode_env is not env:
+            episode_env.close()
         losses = agent.learn()
         row = {"episode": episode, "mean_abs_error": float(np.mean(np.abs(result.measured - result.target))),
                "return": result.episode_return, "wall_s": time.perf_counter() - episode_start, **losses}  # fmt: skip

@@ -88,3 +88,21 @@ def test_the_env_is_built_on_the_drawn_person() -> None:
     forearm = env.unwrapped.plant.model.body_mass.max()  # the heaviest body of the elbow model: the forearm
     nominal = make_env("vertical").unwrapped.plant.model.body_mass.max()
     assert forearm != pytest.approx(nominal)
+
+
+def test_training_across_persons_draws_a_new_person_each_episode_keeping_the_fitted_values() -> None:
+    from fesrl.runner.build import envs_across_persons, training_person_seed
+
+    with initialize_config_module(config_module="fesrl.configs", version_base="1.3"):
+        cfg = compose("config", ["controller=sac_gru", "controller.train.person=population", "seed=3"])
+        plain = compose("config", ["controller=sac_gru"])
+    assert envs_across_persons(plain, {}, "vertical") is None
+    fitted = {"recruitable_fraction": 0.41, "recruitment_threshold": 0.07}
+    env_for = envs_across_persons(cfg, fitted, "vertical")
+    assert env_for is not None
+    persons = [env_for(episode).plant.person for episode in range(3)]
+    assert len({p.arm.forearm_mass_kg for p in persons}) == 3  # three different persons
+    assert all(p.arm.reachable_fraction == 0.41 and p.arm.recruitment.threshold == 0.07 for p in persons)
+    assert env_for(1).plant.person == persons[1]  # reproducible
+    assert not {training_person_seed(3, e) for e in range(10_000)} & set(HELD_OUT_SEEDS)
+    assert persons[0].name == f"population-{training_person_seed(3, 0)}"

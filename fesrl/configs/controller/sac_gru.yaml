@@ -5,6 +5,8 @@ checkpoint: null            # eval: a checkpoint written by `fesrl train` (check
 train:
   episodes: 40              # training episodes (quick profile: `fesrl run` in ~6 min; profile=paper: 200)
   checkpoint_every: 5       # episodes between checkpoints (always one at the end)
+  person: null              # population: each training episode on a freshly drawn person of person=population's
+                            # ranges (scenario=real: around the identified strength and threshold); null: `person`
 agent:                      # fesrl.control.sac_gru.SACGRUConfig
   hidden_sizes: [256, 256]
   lr: 3.0e-4
