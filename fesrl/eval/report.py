@@ -28,6 +28,8 @@ from fesrl.eval.claims_report import claims_section
 from fesrl.eval.markdown import fmt, fmt_mean_std, fmt_p, safe_name
 from fesrl.eval.metrics import OVERSHOOT_COUNT_THRESHOLD, SLOW_ERROR_WINDOW_S, group_force_percent, rmse
 from fesrl.eval.plots import TrackingPanel, comparison_figure, training_curves_figure
+from fesrl.eval.population import role as population_role
+from fesrl.eval.population_report import population_section
 from fesrl.eval.runs import PID_SHIPPED, PID_TUNED, Collection, Evaluation
 from fesrl.eval.stats import paired_test
 from fesrl.runs import load
@@ -300,7 +302,8 @@ def write_report(paths: Sequence[Path], out_dir: Path, command: str = "fesrl rep
     if not collection.evaluations:
         reasons = "; ".join(f"{p}: {why}" for p, why in collection.skipped) or "nothing found"
         raise ConfigError(f"no evaluated runs in {' '.join(map(str, paths))} ({reasons})")
-    groups = group_evaluations(collection.evaluations)
+    members = [e for e in collection.evaluations if population_role(e) is not None]  # their own section
+    groups = group_evaluations([e for e in collection.evaluations if population_role(e) is None])
     notes = list(collection.notes)
     now = dt.datetime.now(dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
     runs = {e.run_dir for e in collection.evaluations}
@@ -312,7 +315,8 @@ def write_report(paths: Sequence[Path], out_dir: Path, command: str = "fesrl rep
     lines += ["", f"{len(runs)} evaluated runs; {len(collection.skipped)} skipped (listed at the end). "
               f"Mean wall time per run: {', '.join(walls) or 'n/a'}.", "",
               "Values are mean +- sample standard deviation over seeds. " + PID_NOTE, "",
-              "## Summary", "", *summary_table(groups), "", *claims_section(groups, out_dir)]  # fmt: skip
+              "## Summary", "", *summary_table(groups), "", *claims_section(groups, out_dir),
+              *population_section(members, out_dir)]  # fmt: skip
     for scenario in sorted({s for s, _ in groups}):
         lines += [f"## {scenario}", "", *training_section(scenario, collection, out_dir)]
         for (s, trajectory), by in sorted(groups.items()):

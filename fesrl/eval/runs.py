@@ -6,7 +6,8 @@ unreadable becomes a ``Skipped`` entry naming the path and the reason, never an 
 
 Controller labels: an RL run's own name (``sac_gru``, ``sac_mlp``); ``pid (shipped)`` for the shipped gains (the
 baseline every RL ``fesrl run`` evaluates, or ``fesrl eval controller=pid`` without a gains file); ``pid (tuned)``
-for gains tuned by CMA-ES (``fesrl run controller=pid``, or ``eval`` with ``controller.gains=<file>``).
+for gains tuned by CMA-ES (``fesrl run controller=pid``, or ``eval`` with ``controller.gains=<file>``);
+``sac_gru (pre-trained)`` for an evaluation of a real session's pre-trained weights.
 A run made with other settings than the defaults carries them in brackets, from its command-line overrides of
 ``VARIANT_KEYS`` (``variant``): ``sac_gru [stimulation_change_weight=8.0]``, ``pid (tuned) [tv_weight=2.0]``, ``sac_gru
 [paper_exact]``; the shipped PID each RL run evaluates keeps its plain label (its settings do not change).
@@ -36,7 +37,7 @@ VARIANT_KEYS = frozenset({
     "scenario.env.stimulation_change_weight", "scenario.env.error_scale", "scenario.env.crank_load_nm_s_rad",
     "controller.agent.her", "controller.agent.action_pattern", "controller.agent.observation_input",
     "controller.agent.error_input", "controller.agent.target_entropy_per_channel", "controller.agent.use_gru",
-    "controller.tune.tv_weight", "controller.derivative_filter_s", "person", "profile",
+    "controller.tune.tv_weight", "controller.derivative_filter_s", "controller.train.person", "person", "profile",
 })  # fmt: skip
 """Overridden settings that make a run a variant of its controller (``variant``), with every ``person.*`` key.
 Budgets, trajectories and seeds are not: a run with a smaller budget is the same controller, trained less."""
@@ -136,15 +137,23 @@ def variant(run_dir: Path) -> str:
         key, _, value = str(override).lstrip("+").partition("=")
         if not (key in VARIANT_KEYS or key.startswith("person.")) or str(override) == "profile=quick":
             continue
-        parts.append(value if key == "profile" else f"{key.rsplit('.', 1)[-1]}={value}")
+        name = "train.person" if key == "controller.train.person" else key.rsplit(".", 1)[-1]
+        parts.append(value if key == "profile" else f"{name}={value}")
     return ", ".join(parts)
 
 
 def run_label(controller: str, command: str, config: dict[str, Any], run_dir: Path) -> str:
     """A run's controller label (module docstring): its name, or the PID's source, and its ``variant``."""
-    label = pid_label(command, config) if controller == "pid" else controller
+    label = pid_label(command, config) if controller == "pid" else sac_label(controller, command, config)
     differs = variant(run_dir)
     return f"{label} [{differs}]" if differs else label
+
+
+def sac_label(controller: str, command: str, config: dict[str, Any]) -> str:
+    """An RL run's name; ``<name> (pre-trained)`` for an ``eval`` of a real session's pre-trained weights
+    (``checkpoints/pretrained.pt``, before fine-tuning on the person)."""
+    checkpoint = str((config.get("controller") or {}).get("checkpoint") or "")
+    return f"{controller} (pre-trained)" if command == "eval" and checkpoint.endswith("pretrained.pt") else controller
 
 
 def pid_label(command: str, config: dict[str, Any]) -> str:

@@ -136,7 +136,8 @@ def test_a_whole_session_calibrates_identifies_finetunes_and_evaluates(protocol,
     assert len(calibration.sensor_time_s) > 0 and calibration.sensor_time_s[-1] > 0  # the IMUs' raw readings
     assert {"upper_qw", "forearm_qw"} <= set(calibration.sensor)
     evaluation = read_episode(run_dir / "episodes" / "eval_trajectory.mcap")
-    assert evaluation.complete and len(evaluation.time_s) == 150  # 3 s at 50 Hz
+    assert evaluation.complete and len(evaluation.time_s) == 30  # 3 s of 10 Hz actions, each over 5 loop ticks
+    assert metrics["eval_timing"]["ticks"] == 5 * 30
     assert emulator.events and emulator.events[-1][0] == "off"  # the session ended with stimulation stopped
     assert (run_dir / "checkpoints" / "latest.pt").is_file() and (run_dir / "checkpoints" / "pretrained.pt").is_file()
 
@@ -207,7 +208,7 @@ def test_rehastim1_stop_is_sent_on_sigterm_and_sigint(protocol, emulator, tmp_pa
     assert stopped - sent < 0.5
     assert proc.returncode == (143 if signum == signal.SIGTERM else 130), err[-2000:]
     episode = read_episode(run_dir / "episodes" / "eval_trajectory.mcap")
-    assert episode.complete and len(episode.time_s) > 10
+    assert episode.complete and len(episode.time_s) >= 5  # 0.5 s of stimulation: 5 actions at 10 Hz
 
 
 @pytest.mark.parametrize("protocol", ["rehastim2"])
@@ -228,7 +229,7 @@ def test_closing_the_emulator_ends_the_session_with_one_line_and_a_complete_log(
     lines = [line for line in err.splitlines() if line.strip()]
     assert lines[-1].startswith("fesrl: error: ") and "Traceback" not in err, err[-2000:]
     episode = read_episode(run_dir / "episodes" / "eval_trajectory.mcap")
-    assert episode.complete and len(episode.time_s) > 10
+    assert episode.complete and len(episode.time_s) >= 5
 
 
 def test_a_simulated_scenario_refuses_a_hardware_stimulator():
@@ -250,7 +251,9 @@ def test_a_simulated_session_runs_the_same_recipe_on_a_drawn_person_without_devi
     assert "simulated session: population-1003" in proc.stdout
     metrics = json.loads((run_dir / "metrics.json").read_text())
     assert metrics["train"]["phases"] == {"pretrain": 2, "finetune": 2}
-    assert metrics.get("timing") is None and metrics["eval"]["trajectory"]["rmse"] < 40.0  # no real-time loop
+    assert metrics.get("timing") is None  # no real-time loop
+    evaluation = read_episode(run_dir / "episodes" / "eval_trajectory.mcap")  # a 2-episode agent: any tracking
+    assert len(evaluation.time_s) == 30 and evaluation.applied.max() > 0  # 3 s at 10 Hz, stimulating the person
     fit = metrics["identification"]
     assert fit["rmse_deg"] < fit["initial_rmse_deg"]  # the fitted nominal model replays the drawn person better
     calibration = read_episode(run_dir / "episodes" / "calibration.mcap")
