@@ -265,7 +265,7 @@ def report(args: list[str]) -> None:
 
 def recover(args: list[str]) -> None:
     """``fesrl recover FILE_OR_DIR...``: one line per MCAP file; any file that could not be made complete: exit 2."""
-    from fesrl.logging.mcap_log import EpisodeLogError
+    from fesrl.logging.mcap_read import EpisodeLogError
     from fesrl.logging.recover import mcap_files, recover_file
     from fesrl.run_lock import RunDirectoryBusy
 

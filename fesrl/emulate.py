@@ -32,7 +32,8 @@ from fesrl.plants.arm import ArmPlant
 from fesrl.plants.person import Person, nominal_person
 from fesrl.plants.realtime import FixedRateClock
 from fesrl.sensors.elbow_angle import quat_from_axis_angle
-from fesrl.sensors.emulated import ArmPose, Bno055Emulator, PtyBno055Server
+from fesrl.sensors.emulated import ArmPose, Bno055Emulator
+from fesrl.sensors.emulated_servers import PtyBno055Server
 from fesrl.stim.current import CurrentCalibration
 from fesrl.stim.emulator import ChannelOutput, PtyDeviceServer, ScienceMode1Device, ScienceMode2Device
 

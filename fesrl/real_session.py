@@ -25,16 +25,8 @@ on the terminal, or any error stops the stimulator; hardware failures end the co
 
 from __future__ import annotations
 
-import contextlib
 import json
-import os
-import select
-import sys
-import termios
-import threading
 import time
-import tty
-from collections.abc import Iterator
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -45,182 +37,19 @@ from omegaconf import DictConfig, OmegaConf
 from fesrl.control.base import Controller
 from fesrl.envs.fes_env import FesEnv
 from fesrl.envs.identification import ArmFit, identify_arm
-from fesrl.envs.scenarios import REAL_MODEL_SCENARIO, make_env, scenario_defaults
+from fesrl.envs.scenarios import make_env, scenario_defaults
 from fesrl.envs.tasks import arm_task
 from fesrl.logging.run_record import RunRecord, TrainingLog, read_record, write_json_atomic, write_record
-from fesrl.plants.arm import ArmPlant
-from fesrl.plants.hardware import AngleSample, HardwareError, HardwarePlant, first_line
 from fesrl.runner.build import env_kwargs, envs_across_persons, load_sac, new_sac
 from fesrl.runner.controllers import controller_kind
 from fesrl.runner.episodes import logged_episode, run_metadata
 from fesrl.runner.evaluation import evaluate, results_table
-from fesrl.runner.hardware_config import calibration_schedule, stimulator_settings
+from fesrl.runner.hardware_config import calibration_schedule
 from fesrl.runner.training import train_loop
 from fesrl.runner.tuning import tune
+from fesrl.session_devices import MODEL_PERSON, MODEL_SCENARIO, SimulatedPerson, session_plant, timing_of
 from fesrl.session_progress import SessionProgress, read_progress, record_progress
 from fesrl.stim.limits import StimulationLimits
-from fesrl.termination import EXIT_TERMINATED, terminate
-
-MODEL_SCENARIO = REAL_MODEL_SCENARIO
-"""The simulated scenario a person's arm is identified as (pre-training, PID gains, test trajectories)."""
-MODEL_PERSON = "nominal"
-"""The prior model of a simulated session's volunteer (``stimulator=sim``, where ``person`` is the volunteer):
-identification fits its strength and threshold (``fesrl.envs.identification`` varies the nominal person's), and the
-controller is prepared on the fitted model."""
-
-# --- devices -----------------------------------------------------------------------------------------------------
-class ImuAngleSource:
-    """``ElbowImu``'s background reader as the plant's ``AngleSource`` (raw quaternions kept for the log)."""
-
-    def __init__(self, imu: Any) -> None:
-        self.imu = imu
-
-    def latest(self) -> AngleSample | None:
-        reading, _age = self.imu.latest()
-        if reading is None:
-            return None
-        raw = {}
-        for name, q in (("upper", reading.upper_q), ("forearm", reading.forearm_q)):
-            if q is not None:
-                raw.update({f"{name}_q{axis}": float(v) for axis, v in zip("wxyz", q, strict=True)})
-        return AngleSample(float(reading.angle_deg), float(reading.time_s), raw)
-
-    def close(self) -> None:
-        self.imu.close()
-
-
-@contextlib.contextmanager
-def operator_keys(stop_event: threading.Event) -> Iterator[None]:
-    """While inside, ``q`` or Enter on the controlling terminal sets ``stop_event`` (no-op without a TTY)."""
-    if not sys.stdin.isatty():
-        yield
-        return
-    fd = sys.stdin.fileno()
-    saved = termios.tcgetattr(fd)
-    done = threading.Event()
-
-    def watch() -> None:
-        while not done.is_set():
-            ready, _, _ = select.select([fd], [], [], 0.1)
-            if ready and os.read(fd, 1) in (b"q", b"Q", b"\n", b"\r"):
-                stop_event.set()
-                return
-
-    tty.setcbreak(fd)
-    thread = threading.Thread(target=watch, name="operator keys", daemon=True)
-    thread.start()
-    print("fesrl: press q or Enter to stop stimulation at any moment", file=sys.stderr)
-    try:
-        yield
-    finally:
-        done.set()
-        thread.join(timeout=0.5)
-        termios.tcsetattr(fd, termios.TCSADRAIN, saved)
-
-
-def _device_error_types() -> tuple[type[BaseException], ...]:
-    from fesrl.sensors.bno055 import SensorError
-    from fesrl.stim.rehastim import StimulatorError
-
-    return (SensorError, StimulatorError, OSError, ValueError)
-
-
-@contextlib.contextmanager
-def hardware_plant(
-    cfg: DictConfig, run_dir: Path, progress: SessionProgress | None = None
-) -> Iterator[HardwarePlant]:
-    """Open the stimulator and the IMUs, calibrate the IMUs, and yield the plant; everything is stopped after.
-
-    ``progress``: what a resumed session had finished; with its IMU calibration, ``imu_calibration.json`` is reused.
-    A new calibration is recorded as finished once written. Inside, SIGINT and SIGTERM stop the stimulator first
-    (``stop_on_signals``), then raise; so does a key.
-    """
-    from fesrl.sensors.bno055 import ElbowImu
-    from fesrl.sensors.elbow_angle import ElbowCalibration
-    from fesrl.stim.rehastim import make_stimulator, stop_on_signals
-
-    sensor = cfg.scenario.sensor
-    errors = _device_error_types()
-    stop_event = threading.Event()
-    try:
-        stimulator = make_stimulator(str(cfg.stimulator.name), **stimulator_settings(cfg))
-    except errors as error:
-        raise HardwareError(f"stimulator {cfg.stimulator.port}: {first_line(error)}") from error
-    plant: HardwarePlant | None = None
-    imu = ElbowImu.from_ports(str(sensor.upper_arm_port), str(sensor.forearm_port), timeout_s=float(sensor.timeout_s))
-    try:
-        with stop_on_signals(stimulator), operator_keys(stop_event):
-            try:
-                imu.open()
-                saved = run_dir / "imu_calibration.json"
-                if progress is not None and progress.imu_calibration:
-                    imu.calibration = ElbowCalibration.from_dict(json.loads(saved.read_text()))
-                    print(f"IMU calibration: reused from {saved} (start a new session if the IMUs were moved)")
-                else:
-                    calibration = imu.calibrate(
-                        float(sensor.reference_angle_deg), n_samples=int(sensor.calibration_samples),
-                        axis=tuple(float(a) for a in sensor.axis),
-                    )  # fmt: skip
-                    saved.write_text(json.dumps(calibration.to_dict(), indent=2) + "\n")
-                    record_progress(run_dir, imu_calibration=True)
-                imu.start(float(sensor.rate_hz))
-            except errors as error:
-                raise HardwareError(f"IMU: {first_line(error)}") from error
-            plant = HardwarePlant(
-                stimulator, ImuAngleSource(imu), float(cfg.scenario.loop_period_s),
-                max_sample_age_s=float(sensor.max_sample_age_s), stop_event=stop_event,
-            )  # fmt: skip
-            yield plant
-    except SystemExit as error:  # stop_on_signals' SIGTERM: the stimulator is stopped; end like any SIGTERM
-        if error.code != EXIT_TERMINATED:
-            raise
-        terminate()
-    finally:
-        if plant is not None:
-            plant.close()
-        else:
-            with contextlib.suppress(*errors):
-                stimulator.close()
-            imu.close()
-
-
-class SimulatedPerson(ArmPlant):
-    """The volunteer of a simulated session (``stimulator=sim``): the vertical arm of the config's ``person``, at
-    full simulation speed; nothing to stop between episodes and no real-time loop to time."""
-
-    def stop(self) -> None:
-        """Stimulation off between episodes: nothing to do, the next step applies what it is given."""
-
-    def timing(self) -> None:
-        """No real-time loop: no jitter statistics (``metrics.json`` has ``timing: null``)."""
-        return None
-
-
-@contextlib.contextmanager
-def session_plant(cfg: DictConfig, run_dir: Path, progress: SessionProgress) -> Iterator[Any]:
-    """The person of this session: the devices (``hardware_plant``) or, with ``stimulator=sim``, a
-    ``SimulatedPerson`` of ``person`` (closed after)."""
-    if cfg.stimulator.name != "sim":
-        with hardware_plant(cfg, run_dir, progress) as plant:
-            yield plant
-        return
-    from fesrl.plants.person import person_from_mapping
-
-    values = OmegaConf.to_container(cfg.person, resolve=True)
-    assert isinstance(values, dict)
-    person = person_from_mapping(values)
-    print(f"simulated session: {person.name} (person=...), the model is person={MODEL_PERSON}")
-    plant = SimulatedPerson(MODEL_SCENARIO, person, random_initial_fitness=1.0)
-    try:
-        yield plant
-    finally:
-        plant.close()
-
-
-def timing_of(plant: Any) -> dict[str, Any] | None:
-    """The real-time loop's jitter statistics of a session's plant (None for a simulated person)."""
-    stats = plant.timing()
-    return None if stats is None else stats.as_dict()
 
 
 def real_env(cfg: DictConfig, plant: Any, episode_s: float | None = None) -> FesEnv:
@@ -257,7 +86,7 @@ def calibrate_and_identify(
     """Record the open-loop staircase on the person, then fit the model to it (``identification.json``); a resumed
     session that had finished identification reads the fit back."""
     from fesrl.control.open_loop import ScheduleController
-    from fesrl.logging.mcap_log import read_episode
+    from fesrl.logging.mcap_read import read_episode
 
     if progress is not None and progress.identification:
         saved = json.loads((run_dir / "identification.json").read_text())

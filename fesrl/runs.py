@@ -10,7 +10,7 @@ pandas DataFrames when pandas is installed (it is optional)::
     results.rows()                                         # one dict per (run, controller, trajectory)
     results.to_pandas()                                    # the same rows as a DataFrame
 
-Evaluations carry their episode log (``Evaluation.mcap``; read it with ``fesrl.logging.mcap_log.read_episode``).
+Evaluations carry their episode log (``Evaluation.mcap``; read it with ``fesrl.logging.mcap_read.read_episode``).
 Runs that cannot be read are in ``skipped`` with the reason, never an exception.
 """
 

@@ -66,7 +66,8 @@ def paper_agent_act_us(calls: int = 2000) -> float:
     vertical arm, in us: the latency the real-time loop budgets for (``TARGET_ACT_US``)."""
     import torch
 
-    from fesrl.control.sac_gru import SACGRUAgent, SACGRUConfig
+    from fesrl.control.sac_gru import SACGRUAgent
+    from fesrl.control.sac_gru_config import SACGRUConfig
     from fesrl.envs.tasks import arm_task
 
     torch.set_num_threads(1)

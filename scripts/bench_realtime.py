@@ -46,24 +46,27 @@ def sine_trajectory(duration_s: float) -> np.ndarray:
     return np.column_stack([t, 60.0 + 10.0 * np.sin(2 * np.pi * t / 10.0)])
 
 
-def bench(protocol: str, duration_s: float, max_sample_age_s: float) -> dict[str, float]:
+def bench(protocol: str, duration_s: float, max_sample_age_s: float, overrides: list[str]) -> dict[str, float]:
     from fesrl.control.pid import PidController
     from fesrl.control.rollout import run_episode
-    from fesrl.real_session import hardware_plant, real_env
+    from fesrl.real_session import real_env
+    from fesrl.session_devices import hardware_plant
 
     emulator, overrides = start_emulator(protocol)
     try:
         with initialize_config_module(config_module="fesrl.configs", version_base="1.3"):
             cfg = compose("config", [*overrides, "scenario=real", f"stimulator={protocol}", "controller=pid",
                                      "command=eval", "progress=false",
-                                     f"scenario.sensor.max_sample_age_s={max_sample_age_s}"])  # fmt: skip
+                                     f"scenario.sensor.max_sample_age_s={max_sample_age_s}", *overrides])  # fmt: skip
         with tempfile.TemporaryDirectory() as run_dir, hardware_plant(cfg, Path(run_dir)) as plant:
             env = real_env(cfg, plant)
             controller = PidController("vertical", dt_s=env.dt)
             episode = run_episode(env, controller, options={"trajectory": sine_trajectory(duration_s)})
             stats = plant.timing()
+            sensing = plant.sensing_stats()
         return {
             **stats.as_dict(),
+            **sensing,
             "tracking_rmse_deg": float(episode.rmse),
             "duration_s": duration_s,
             "max_sample_age_s": max_sample_age_s,
@@ -81,14 +84,16 @@ def main() -> None:
     parser.add_argument("--max-sample-age-s", type=float, default=0.1,
                         help="staleness limit of the angle (raise it on a machine busy with other jobs)")
     parser.add_argument("--out", type=Path, default=Path("bench_realtime.json"))
+    parser.add_argument("overrides", nargs="*", help="config overrides, e.g. scenario.sensor.timeout_s=0.1")
     args = parser.parse_args()
-    results = {protocol: bench(protocol, args.duration_s, args.max_sample_age_s) for protocol in args.protocols}
-    print(f"{'protocol':<11}{'ticks':>7}{'overruns':>10}{'p50 ms':>9}{'p99 ms':>9}{'max ms':>9}"
-          f"{'work p50':>10}{'work p99':>10}  target p99 <= {TARGET_P99_JITTER_MS} ms")  # fmt: skip
+    results = {p: bench(p, args.duration_s, args.max_sample_age_s, args.overrides) for p in args.protocols}
+    print(f"{'protocol':<11}{'ticks':>7}{'overruns':>10}{'p50 ms':>9}{'p99 ms':>9}{'max ms':>9}{'work p50':>10}"
+          f"{'work p99':>10}{'age max':>9}{'timeouts':>10}  target p99 <= {TARGET_P99_JITTER_MS} ms")  # fmt: skip
     for protocol, r in results.items():
         verdict = "met" if r["jitter_p99_ms"] <= TARGET_P99_JITTER_MS else "NOT met"
         print(f"{protocol:<11}{r['ticks']:>7}{r['overruns']:>10}{r['jitter_p50_ms']:>9.3f}{r['jitter_p99_ms']:>9.3f}"
-              f"{r['jitter_max_ms']:>9.2f}{r['busy_p50_ms']:>10.2f}{r['busy_p99_ms']:>10.2f}  {verdict}")
+              f"{r['jitter_max_ms']:>9.2f}{r['busy_p50_ms']:>10.2f}{r['busy_p99_ms']:>10.2f}"
+              f"{r['angle_age_max_ms']:>9.1f}{r['angle_timeouts']:>10}  {verdict}")
     args.out.write_text(json.dumps(results, indent=2) + "\n")
 
 

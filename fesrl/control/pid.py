@@ -1,9 +1,12 @@
-"""PID baselines: the pure PID step and one ``Controller`` that maps its output onto each scenario's channels.
+"""PID baselines: the pure PID step and one ``Controller`` whose output map spreads its output over the channels.
 
-- ``vertical``: error in deg -> biceps intensity in [0, 1].
-- ``horizontal``: error in deg -> signed output in [-1, 1]; positive drives the biceps channel, negative the triceps.
+The output map (``fesrl.control.pid_output``) is the task's, chosen in one place (``output_map_for``):
+
+- ``vertical``: error in deg -> biceps intensity in [0, 1] (``Unipolar``).
+- ``horizontal``: error in deg -> signed output in [-1, 1]; positive drives the biceps channel, negative the triceps
+  (``SignedSplit``).
 - ``cycling``: cadence error in RPM -> intensity in [0, 1], multiplied channel by channel by de Sousa et al.'s (2016)
-  crank-angle muscle-selection pattern (``fesrl.physiology.cycling_pattern.muscle_selection_pattern``).
+  crank-angle muscle-selection pattern (``CyclingPattern``).
 
 The PID (``pid_step``) uses conditional integration as anti-windup (the integrator is frozen while the output is
 saturated and the error would push it further into saturation: Astrom & Hagglund, "Advanced PID Control", 2006,
@@ -18,7 +21,6 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Callable
 from dataclasses import asdict, dataclass, replace
 from importlib import resources
 from pathlib import Path
@@ -28,20 +30,14 @@ import yaml
 
 from fesrl.atomic_io import write_atomic
 from fesrl.control.base import Transition
+from fesrl.control.pid_output import CyclingPattern, OutputMap, output_map_for
 from fesrl.envs.tasks import TaskSpec, arm_task, cycling_task
-from fesrl.physiology.cycling_pattern import crank_angle_ahead_deg, muscle_selection_pattern
 
 SCENARIOS = ("vertical", "horizontal", "cycling")
 PID_FILE_FORMAT = "fesrl-pid-v1"
 
 CONTROL_PERIOD_S = {"vertical": 0.1, "horizontal": 0.1, "cycling": 0.05}
 """Default control period of each scenario (``fesrl.envs.scenarios.scenario_defaults``)."""
-
-PatternFn = Callable[[float, float], np.ndarray]
-"""``(crank_angle_deg, cadence_rpm) -> (6,)`` on/off stimulation pattern in channel order."""
-
-CRANK_ANGLE_INDEX = 0
-"""Index of the crank angle (deg) in the cycling observation (``fesrl.envs.tasks.cycling_task``)."""
 
 DERIVATIVE_FILTER_S = {"vertical": 0.0, "horizontal": 0.0, "cycling": 0.1}
 """Default time constant (s) of the low-pass before the derivative. Arm: none. The simulated angle is noise-free,
@@ -116,11 +112,11 @@ class PidConfig:
 
     @classmethod
     def for_scenario(cls, scenario: str, **overrides: float) -> PidConfig:
-        """The default config of ``scenario``: output range [-1, 1] for ``horizontal``, else [0, 1]; derivative
-        filter ``DERIVATIVE_FILTER_S[scenario]``."""
+        """The default config of ``scenario``: the output range of its output map (``output_map_for``: [-1, 1] for
+        ``horizontal``'s signed split, else [0, 1]); derivative filter ``DERIVATIVE_FILTER_S[scenario]``."""
         _check_scenario(scenario)
-        output_min = -1.0 if scenario == "horizontal" else 0.0
-        default = cls(output_min=output_min, output_max=1.0, derivative_filter_s=DERIVATIVE_FILTER_S[scenario])
+        output_min, output_max = output_map_for(scenario, CONTROL_PERIOD_S[scenario]).output_range
+        default = cls(output_min=output_min, output_max=output_max, derivative_filter_s=DERIVATIVE_FILTER_S[scenario])
         return replace(default, **overrides)
 
 
@@ -176,11 +172,6 @@ def pid_step(
     return output, PidState(integral=integral, filtered_measurement=filtered)
 
 
-def split_signed(output: float) -> np.ndarray:
-    """Horizontal arm: signed output in [-1, 1] -> ``[biceps, triceps]`` intensities, one of them 0."""
-    return np.array([max(output, 0.0), max(-output, 0.0)])
-
-
 def _check_scenario(scenario: str) -> None:
     if scenario not in SCENARIOS:
         raise ValueError(f"unknown scenario {scenario!r}; choose one of {', '.join(SCENARIOS)}")
@@ -188,10 +179,6 @@ def _check_scenario(scenario: str) -> None:
 
 def _task(scenario: str) -> TaskSpec:
     return cycling_task() if scenario == "cycling" else arm_task(scenario)
-
-
-def _no_pattern(crank_angle_deg: float, cadence_rpm: float) -> np.ndarray:
-    raise RuntimeError("the arm scenarios have no muscle-selection pattern")
 
 
 def shipped_gains(scenario: str) -> PidGains:
@@ -211,11 +198,8 @@ class PidController:
         gains: PID gains (per deg or per RPM); ``None`` for ``shipped_gains(scenario)``.
         dt_s: control period (s), ``env.unwrapped.dt``; ``None`` for the scenario's default.
         config: fixed PID settings; ``None`` for ``PidConfig.for_scenario(scenario)``.
-        pattern: cycling only: ``(crank_angle_deg, cadence_rpm) -> (6,)`` muscle-selection pattern; ``None`` for
-            de Sousa's (``fesrl.physiology.cycling_pattern.muscle_selection_pattern``, which shifts the windows earlier
-            with cadence).
-        pattern_lookahead_s: cycling only: the pattern is read at the crank angle this far ahead (s); ``None`` for
-            half a control period, the middle of the interval over which the intensity is held.
+        output_map: how the output becomes stimulation per channel (``fesrl.control.pid_output``); ``None`` for the
+            scenario's, ``output_map_for(scenario, dt_s)`` (a cycling pattern read half a control period ahead).
     """
 
     def __init__(
@@ -224,8 +208,7 @@ class PidController:
         gains: PidGains | None = None,
         dt_s: float | None = None,
         config: PidConfig | None = None,
-        pattern: PatternFn | None = None,
-        pattern_lookahead_s: float | None = None,
+        output_map: OutputMap | None = None,
     ) -> None:
         _check_scenario(scenario)
         self.scenario = scenario
@@ -235,11 +218,8 @@ class PidController:
             raise ValueError(f"dt_s must be > 0, got {self.dt_s}")
         self.config = PidConfig.for_scenario(scenario) if config is None else config
         self.task = _task(scenario)
-        self.channels = {"vertical": 1, "horizontal": 2, "cycling": 6}[scenario]
-        self.pattern_lookahead_s = 0.5 * self.dt_s if pattern_lookahead_s is None else float(pattern_lookahead_s)
-        self._pattern: PatternFn = _no_pattern
-        if scenario == "cycling":
-            self._pattern = muscle_selection_pattern if pattern is None else pattern
+        self.output_map = output_map_for(scenario, self.dt_s) if output_map is None else output_map
+        self.channels = self.output_map.channels
         self.state = PidState()
         self.last_output = 0.0
         """The PID output of the last ``act`` (before the channel mapping)."""
@@ -259,7 +239,7 @@ class PidController:
         self.last_output, self.state = pid_step(
             self.state, target - measured, measured, self.dt_s, self.gains, self.config
         )
-        return self._to_channels(self.last_output, values).astype(np.float32)
+        return self.output_map.to_channels(self.last_output, values).astype(np.float32)
 
     def observe(self, transition: Transition) -> None:
         """A PID does not learn: nothing to record."""
@@ -268,8 +248,17 @@ class PidController:
         """A PID does not learn: no metrics."""
         return {}
 
+    @property
+    def pattern_lookahead_s(self) -> float:
+        """The cycling pattern's lookahead (s); for the arm maps, which read no pattern, half a control period, what
+        ``fesrl-pid-v1`` files have always recorded for them."""
+        if isinstance(self.output_map, CyclingPattern):
+            return self.output_map.lookahead_s
+        return 0.5 * self.dt_s
+
     def save(self, path: Path) -> None:
-        """Write scenario, gains, control period and config as JSON, atomically (temporary file, then rename)."""
+        """Write scenario, gains, control period, config and the cycling pattern's lookahead as JSON, atomically
+        (temporary file, then rename)."""
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         payload = {
@@ -287,10 +276,10 @@ class PidController:
         cls,
         path: Path,
         expected_scenario: str | None = None,
-        pattern: PatternFn | None = None,
         expected_dt_s: float | None = None,
     ) -> PidController:
-        """A controller from a file written by :meth:`save`.
+        """A controller from a file written by :meth:`save`, with its scenario's output map (``output_map_for``, a
+        cycling pattern read at the file's ``pattern_lookahead_s``).
 
         Raises:
             PidFileError: the file is missing or broken (a value out of range included), or was written for another
@@ -313,7 +302,7 @@ class PidController:
         if expected_scenario is not None and scenario != expected_scenario:
             raise PidFileError(f"PID file {path} is for scenario '{scenario}', expected '{expected_scenario}'")
         try:
-            controller = cls(scenario, gains, dt_s, config, pattern=pattern, pattern_lookahead_s=lookahead_s)
+            controller = cls(scenario, gains, dt_s, config, output_map_for(scenario, dt_s, lookahead_s))
         except ValueError as exc:
             raise PidFileError(f"PID file {path} has broken contents: {exc}") from exc
         if expected_dt_s is not None and not abs(dt_s - expected_dt_s) <= DT_TOLERANCE_S:
@@ -324,13 +313,3 @@ class PidController:
         return controller
 
     from_file = load
-
-    # --- helpers --------------------------------------------------------------------------------------------
-    def _to_channels(self, output: float, obs: np.ndarray) -> np.ndarray:
-        if self.scenario == "vertical":
-            return np.array([output])
-        if self.scenario == "horizontal":
-            return split_signed(output)
-        crank_angle_deg, cadence_rpm = float(obs[CRANK_ANGLE_INDEX]), float(obs[self.task.tracked_index])
-        ahead_deg = crank_angle_ahead_deg(crank_angle_deg, cadence_rpm, self.pattern_lookahead_s)
-        return output * np.asarray(self._pattern(ahead_deg, cadence_rpm), dtype=np.float64)

@@ -11,9 +11,7 @@ from __future__ import annotations
 import dataclasses
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import torch
@@ -23,166 +21,10 @@ from fesrl.control.action_pattern import action_mask
 from fesrl.control.base import Transition
 from fesrl.control.replay import Episode, EpisodeReplay, build_flat_buffer, goal_features
 from fesrl.control.sac import SACNets, SACOptimisers, SACUpdateConfig, sac_update
+from fesrl.control.sac_checkpoint import CHECKPOINT_FORMAT, CheckpointError, checked_checkpoint
+from fesrl.control.sac_gru_config import SACGRUConfig
 from fesrl.control.state_rep import ObservationScaler, StateRepresentation
 from fesrl.envs.tasks import TaskSpec
-
-CHECKPOINT_FORMAT = "fesrl.sac_gru/1"
-"""Tag written into every checkpoint; a file without it is not ours."""
-
-
-class CheckpointError(ValueError):
-    """A checkpoint that cannot be resumed here: broken file, other scenario, other channel count."""
-
-
-@dataclass(frozen=True)
-class CheckpointInfo:
-    """What a checkpoint says about itself, read without building an agent (``read_checkpoint_info``).
-
-    Attributes:
-        task: the task it was trained on (its ``name`` is the scenario's).
-        channels: its stimulation channel count.
-        config: its agent settings (``config.use_gru``: ``sac_gru``, else the ``sac_mlp`` ablation).
-        episodes_done: training episodes it holds.
-    """
-
-    task: TaskSpec
-    channels: int
-    config: SACGRUConfig
-    episodes_done: int
-
-    @property
-    def controller_name(self) -> str:
-        """The controller config that trains such a checkpoint: ``sac_gru`` or ``sac_mlp``."""
-        return "sac_gru" if self.config.use_gru else "sac_mlp"
-
-
-def _read_checkpoint(path: Path, mmap: bool = False) -> dict[str, Any]:
-    """The saved state of a checkpoint (tensors memory-mapped with ``mmap``); ``CheckpointError`` if unreadable."""
-    try:
-        state = torch.load(Path(path), map_location="cpu", weights_only=True, mmap=mmap)
-    except Exception as exc:  # any failure to read means the same to the caller
-        raise CheckpointError(f"cannot read checkpoint {path}: {type(exc).__name__}: {exc}") from exc
-    if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT:
-        raise CheckpointError(f"{path} is not a {CHECKPOINT_FORMAT} checkpoint")
-    return state
-
-
-def _checkpoint_task_and_config(path: Path, meta: object) -> tuple[TaskSpec, SACGRUConfig]:
-    try:
-        assert isinstance(meta, dict)
-        saved_task = TaskSpec(**{k: tuple(v) if isinstance(v, list) else v for k, v in meta["task"].items()})
-        config = SACGRUConfig(**meta["config"])
-    except (AssertionError, KeyError, TypeError, ValueError, AttributeError) as exc:
-        raise CheckpointError(f"checkpoint {path} has broken metadata: {exc}") from exc
-    return saved_task, config
-
-
-def read_checkpoint_info(path: Path) -> CheckpointInfo:
-    """The metadata and counters of a checkpoint written by ``SACGRUAgent.save``: cheap (tensors are
-    memory-mapped, not read), for checks before a run writes anything; ``CheckpointError`` if it is not one."""
-    try:
-        state = _read_checkpoint(path, mmap=True)
-    except CheckpointError as error:
-        if "cannot read" not in str(error):
-            raise
-        state = _read_checkpoint(path)  # not a zip-format file (mmap needs one): read it whole
-    meta = state.get("meta")
-    task, config = _checkpoint_task_and_config(path, meta)
-    try:
-        assert isinstance(meta, dict)
-        counters = state["counters"]
-        assert isinstance(counters, dict)
-        return CheckpointInfo(task, int(meta["channels"]), config, int(counters["episodes_done"]))
-    except (AssertionError, KeyError, TypeError, ValueError) as exc:
-        raise CheckpointError(f"checkpoint {path} has broken metadata: {exc}") from exc
-
-
-@dataclass(frozen=True)
-class SACGRUConfig:
-    """Hyper-parameters of :class:`SACGRUAgent`."""
-
-    hidden_sizes: tuple[int, ...] = (256, 256)
-    """Hidden layer widths of the actor and of each critic."""
-    lr: float = 3e-4
-    """Adam learning rate of actor and critics."""
-    alpha_lr: float = 3e-4
-    """Adam learning rate of the entropy temperature."""
-    initial_alpha: float = 0.1
-    """Entropy temperature before tuning."""
-    gamma: float = 0.99
-    """Discount factor per control step."""
-    tau: float = 0.005
-    """Polyak factor of the target critics."""
-    target_entropy_per_channel: float = -1.0
-    """Entropy the temperature tuning holds, per channel (nats; -1 is SAC's usual ``-action_dim`` in all). Lower
-    would let the policy hold a channel nearer 0 intensity; every scenario keeps -1 (docs/notes.md, "SAC-GRU")."""
-    batch_size: int = 256
-    """Transitions per SAC update."""
-    updates_per_episode: int = 1000
-    """SAC updates in each learning phase."""
-    buffer_capacity_steps: int = 200_000
-    """Raw control steps kept in the replay (oldest episodes dropped first)."""
-    gru_hidden: int = 20
-    """GRU hidden units (20 in the paper)."""
-    gru_epochs: int = 5
-    """Passes over the stored episodes per learning phase when training the GRU."""
-    gru_lr: float = 1e-3
-    """Adam learning rate of the GRU's next-state prediction."""
-    gru_bptt_steps: int = 50
-    """Window of truncated back-propagation through time, control steps."""
-    gru_batch_episodes: int = 16
-    """Episodes per GRU minibatch."""
-    her: bool = True
-    """Add a hindsight copy of every transition (target := tracked value reached)."""
-    use_gru: bool = True
-    """False: the ``sac_mlp`` ablation, the networks see the normalised raw observation."""
-    observation_input: bool = False
-    """True: actor and critics see ``concat(z[t], s[t], target[t])``, the GRU's summary of the history *and* the
-    normalised measurement itself (crank angle as sin/cos), not the summary alone (the paper). Ours, on for cycling
-    (docs/notes.md, "SAC-GRU"). No effect with ``use_gru=False`` (the measurement is already the input)."""
-    error_input: bool = False
-    """True: the networks also see the tracking error at a fixed gain
-    (:meth:`~fesrl.control.state_rep.ObservationScaler.error_feature`), recomputed for hindsight copies. Ours: the
-    target and measurement, each normalised over its whole range, resolve a few RPM of error only weakly."""
-    action_pattern: str | None = None
-    """A state-dependent on/off mask on the policy's intensities (:mod:`fesrl.control.action_pattern`):
-    ``cycling_selection``, the PID's crank-angle muscle-selection windows; None: every channel free (the paper)."""
-    action_pattern_lookahead_s: float = 0.025
-    """The pattern is read this far ahead along the crank (s): half the 0.05 s cycling control period, as the PID."""
-    gru_episodes_per_epoch: int | None = None
-    """At most this many stored episodes (drawn at random) per GRU epoch; None: all of them. Bounds the learning
-    phase's GRU cost, which otherwise grows with the buffer (docs/notes.md, "SAC-GRU")."""
-    warmup_episodes: int = 2
-    """First episodes explored with uniform random actions instead of the policy."""
-    seed: int = 0
-    """Seed of the agent's own generators (initial weights, exploration, sampling)."""
-
-    def __post_init__(self) -> None:
-        for name in ("lr", "alpha_lr", "gru_lr", "initial_alpha"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int | float) or not np.isfinite(value) or value <= 0:
-                raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
-        if self.action_pattern is not None:
-            from fesrl.control.action_pattern import ACTION_PATTERNS
-
-            if self.action_pattern not in ACTION_PATTERNS:
-                raise ValueError(f"unknown action_pattern {self.action_pattern!r}; choose one of "
-                                 f"{', '.join(ACTION_PATTERNS)} or null")  # fmt: skip
-        positive = ("batch_size", "buffer_capacity_steps", "gru_hidden", "gru_bptt_steps", "gru_batch_episodes")
-        for name in positive:
-            if getattr(self, name) <= 0:
-                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
-        if not np.isfinite(self.target_entropy_per_channel):
-            raise ValueError(f"target_entropy_per_channel must be finite, got {self.target_entropy_per_channel}")
-        if self.gru_episodes_per_epoch is not None and self.gru_episodes_per_epoch <= 0:
-            raise ValueError(f"gru_episodes_per_epoch must be > 0 or None, got {self.gru_episodes_per_epoch}")
-        for name in ("updates_per_episode", "gru_epochs", "warmup_episodes"):
-            if getattr(self, name) < 0:
-                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
-        if not 0.0 <= self.gamma < 1.0 or not 0.0 < self.tau <= 1.0:
-            raise ValueError(f"need 0 <= gamma < 1 and 0 < tau <= 1, got gamma={self.gamma}, tau={self.tau}")
-        if not self.hidden_sizes or min(self.hidden_sizes) <= 0:
-            raise ValueError(f"hidden_sizes must be non-empty positive widths, got {self.hidden_sizes}")
 
 
 class SACGRUAgent:
@@ -398,25 +240,7 @@ class SACGRUAgent:
         Raises:
             CheckpointError: the file is missing or broken, or was written for another task or channel count.
         """
-        state = _read_checkpoint(path)
-        meta = state.get("meta")
-        saved_task, config = _checkpoint_task_and_config(path, meta)
-        if saved_task.name != expected_task.name:
-            raise CheckpointError(f"checkpoint {path} is for task '{saved_task.name}', expected '{expected_task.name}'")
-        if meta["obs_dim"] != len(expected_task.obs_names):
-            raise CheckpointError(
-                f"checkpoint {path} has obs dim {meta['obs_dim']}, task '{expected_task.name}' has "
-                f"{len(expected_task.obs_names)}"
-            )
-        if meta["channels"] != expected_channels:
-            raise CheckpointError(f"checkpoint {path} has {meta['channels']} channel(s), expected {expected_channels}")
-        if saved_task != expected_task:
-            changed = [
-                f.name
-                for f in dataclasses.fields(TaskSpec)
-                if getattr(saved_task, f.name) != getattr(expected_task, f.name)
-            ]
-            raise CheckpointError(f"checkpoint {path}: task '{expected_task.name}' differs in {', '.join(changed)}")
+        config, state = checked_checkpoint(path, expected_task, expected_channels)
         agent = cls(expected_task, expected_channels, config)
         try:
             agent._load_state(state)

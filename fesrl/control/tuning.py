@@ -14,6 +14,8 @@ RMSE-vs-TV front is swept with the same weights as SAC's (``fesrl report``'s "Pa
 
 from __future__ import annotations
 
+import contextlib
+import functools
 import json
 import math
 import multiprocessing
@@ -21,6 +23,7 @@ import sys
 import tempfile
 import time
 import warnings
+from collections.abc import Callable, Iterator
 from concurrent.futures import Executor, ProcessPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any, Literal
@@ -238,6 +241,45 @@ def tune_pid(
     """
     import cma  # here, not at the top: the workers never need it
 
+    _check_arguments(scenario, budget_evaluations, episodes_per_eval, workers, initial_state, tv_weight)
+    env_kwargs = {**(env_kwargs or {}), "episode_s": float(episode_s)}
+    config = PidConfig.for_scenario(scenario) if config is None else config
+    start = START_GAINS[scenario] if initial_gains is None else initial_gains
+    lower, upper = np.asarray(log10_bounds, dtype=np.float64)
+    x0 = np.clip(np.log10(np.maximum(start.as_array(), 10.0**lower)), lower, upper)
+    seeds = _episode_seeds(seed, episodes_per_eval)
+    rested = tuple(initial_state == "rested" or (initial_state == "mixed" and k % 2 == 1) for k in range(len(seeds)))
+
+    began = time.perf_counter()
+    with _worker_pool(workers) as executor:
+        fitness = functools.partial(_fitness, executor, scenario, env_kwargs, config, seeds=seeds, rested=rested,
+                                    tv_weight=tv_weight)  # fmt: skip
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # cma warns about a missing matplotlib and about bounds handling
+            es = cma.CMAEvolutionStrategy(list(x0), sigma0, _cma_options(lower, upper, seed, output_dir, popsize))
+        history, best_x, best_rmse = _search(es, fitness, 10.0**x0, budget_evaluations, scenario if progress else None)
+    return TuningResult(
+        gains=PidGains.from_array(best_x),
+        best_rmse=best_rmse,
+        initial_rmse=history[0]["rmse"],
+        history=history,
+        wall_s=time.perf_counter() - began,
+        evaluations=len(history),
+        episode_seeds=seeds,
+        episode_rested=rested,
+        tv_weight=tv_weight,
+    )
+
+
+def _check_arguments(
+    scenario: str,
+    budget_evaluations: int,
+    episodes_per_eval: int,
+    workers: int,
+    initial_state: str,
+    tv_weight: float,
+) -> None:
+    """``ValueError`` naming the first of ``tune_pid``'s arguments that is out of range."""
     if scenario not in START_GAINS:
         raise ValueError(f"unknown scenario {scenario!r}; choose one of {', '.join(START_GAINS)}")
     if budget_evaluations < 2:
@@ -246,15 +288,14 @@ def tune_pid(
         raise ValueError(f"tv_weight must be a finite number >= 0, got {tv_weight}")
     if episodes_per_eval < 1 or workers < 1:
         raise ValueError(f"episodes_per_eval and workers must be >= 1, got {episodes_per_eval} and {workers}")
-    env_kwargs = {**(env_kwargs or {}), "episode_s": float(episode_s)}
-    config = PidConfig.for_scenario(scenario) if config is None else config
-    start = START_GAINS[scenario] if initial_gains is None else initial_gains
-    lower, upper = np.asarray(log10_bounds, dtype=np.float64)
-    x0 = np.clip(np.log10(np.maximum(start.as_array(), 10.0**lower)), lower, upper)
     if initial_state not in INITIAL_STATES:
         raise ValueError(f"unknown initial_state {initial_state!r}; choose one of {', '.join(INITIAL_STATES)}")
-    seeds = _episode_seeds(seed, episodes_per_eval)
-    rested = tuple(initial_state == "rested" or (initial_state == "mixed" and k % 2 == 1) for k in range(len(seeds)))
+
+
+def _cma_options(
+    lower: np.ndarray, upper: np.ndarray, seed: int, output_dir: str | None, popsize: int | None
+) -> dict[str, Any]:
+    """``cma`` options: the ``log10`` bounds, a seed derived from ``seed``, quiet, logs only into ``output_dir``."""
     options: dict[str, Any] = {
         "bounds": [list(lower), list(upper)],
         "seed": _cma_seed(seed),
@@ -265,52 +306,56 @@ def tune_pid(
     }
     if popsize is not None:
         options["popsize"] = popsize
+    return options
 
-    began = time.perf_counter()
+
+@contextlib.contextmanager
+def _worker_pool(workers: int) -> Iterator[Executor | None]:
+    """A pool of ``workers`` spawned processes (shut down after), or None: evaluate here (``can_spawn_workers``)."""
     executor = None
     if workers > 1 and can_spawn_workers():
         executor = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"))
     try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # cma warns about a missing matplotlib and about bounds handling
-            es = cma.CMAEvolutionStrategy(list(x0), sigma0, options)
-        initial_rmse = _fitness(executor, scenario, env_kwargs, config, [10.0**x0], seeds, rested, tv_weight)[0]
-        history = [_record(0, 0, 10.0**x0, initial_rmse)]
-        best_x, best_rmse = 10.0**x0, initial_rmse
-        generation = 0
-        while generation == 0 or len(history) + es.popsize <= budget_evaluations:
-            generation += 1
-            log_candidates = es.ask()
-            gains = [10.0 ** np.asarray(x) for x in log_candidates]
-            values = _fitness(executor, scenario, env_kwargs, config, gains, seeds, rested, tv_weight)
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                es.tell(log_candidates, values)
-            for g, v in zip(gains, values, strict=True):
-                history.append(_record(len(history), generation, g, v))
-                if v < best_rmse:
-                    best_x, best_rmse = g, v
-            if progress:
-                print(
-                    f"[tune_pid {scenario}] generation {generation} evaluations {len(history)} "
-                    f"best {best_rmse:.3f} gen-best {min(values):.3f} sigma {es.sigma:.3f}",
-                    file=sys.stderr,
-                    flush=True,
-                )
+        yield executor
     finally:
         if executor is not None:
             executor.shutdown()
-    return TuningResult(
-        gains=PidGains.from_array(best_x),
-        best_rmse=best_rmse,
-        initial_rmse=initial_rmse,
-        history=history,
-        wall_s=time.perf_counter() - began,
-        evaluations=len(history),
-        episode_seeds=seeds,
-        episode_rested=rested,
-        tv_weight=tv_weight,
-    )
+
+
+def _search(
+    es: Any,
+    fitness: Callable[[list[np.ndarray]], list[float]],
+    start: np.ndarray,
+    budget_evaluations: int,
+    label: str | None,
+) -> tuple[list[dict[str, float]], np.ndarray, float]:
+    """Evaluate the ``start`` gains, then whole CMA-ES generations of ``es`` (in ``log10`` gain space) while the
+    budget allows (at least one); ``(history, best gains, best fitness)``. ``label``: print one line per generation
+    to stderr under that name; None prints nothing."""
+    initial_rmse = fitness([start])[0]
+    history = [_record(0, 0, start, initial_rmse)]
+    best_x, best_rmse = start, initial_rmse
+    generation = 0
+    while generation == 0 or len(history) + es.popsize <= budget_evaluations:
+        generation += 1
+        log_candidates = es.ask()
+        gains = [10.0 ** np.asarray(x) for x in log_candidates]
+        values = fitness(gains)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            es.tell(log_candidates, values)
+        for g, v in zip(gains, values, strict=True):
+            history.append(_record(len(history), generation, g, v))
+            if v < best_rmse:
+                best_x, best_rmse = g, v
+        if label is not None:
+            print(
+                f"[tune_pid {label}] generation {generation} evaluations {len(history)} "
+                f"best {best_rmse:.3f} gen-best {min(values):.3f} sigma {es.sigma:.3f}",
+                file=sys.stderr,
+                flush=True,
+            )
+    return history, best_x, best_rmse
 
 
 def _record(evaluation: int, generation: int, gains: np.ndarray, value: float) -> dict[str, float]:

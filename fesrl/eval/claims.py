@@ -132,7 +132,7 @@ def first_last(evaluation: Evaluation) -> tuple[float, float] | None:
     if first is not None and last is not None:
         return first, last
     if evaluation.mcap not in _SPLITS:
-        from fesrl.logging.mcap_log import EpisodeLogError, read_episode
+        from fesrl.logging.mcap_read import EpisodeLogError, read_episode
 
         try:
             episode = read_episode(evaluation.mcap)
@@ -303,7 +303,7 @@ def pattern_profiles(evaluations: Sequence[Evaluation]) -> tuple[np.ndarray, np.
     """Crank-angle profiles and window shares of cycling evaluations, read from their logs (unreadable ones left
     out): bin centres (deg) ``(B,)``, mean intensity ``(S, B, 6)``, share inside de Sousa's windows ``(S, 6)``."""
     from fesrl.eval.muscle_pattern import PROFILE_BINS, crank_angle_profile, window_share
-    from fesrl.logging.mcap_log import EpisodeLogError, read_episode
+    from fesrl.logging.mcap_read import EpisodeLogError, read_episode
 
     centres = (np.arange(PROFILE_BINS) + 0.5) * 360.0 / PROFILE_BINS
     profiles, shares = [], []

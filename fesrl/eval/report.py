@@ -166,7 +166,7 @@ def panel_from_log(
     Raises:
         OSError, ValueError, KeyError, EpisodeLogError: the log is missing, unreadable or lacks what is needed.
     """
-    from fesrl.logging.mcap_log import read_episode
+    from fesrl.logging.mcap_read import read_episode
 
     episode = read_episode(path)
     if len(episode.time_s) == 0:
@@ -185,7 +185,7 @@ def comparison_from_logs(
 ) -> tuple[Path | None, list[str]]:
     """Comparison figure of ``(label, mcap, subtitle)`` logs; returns the PNG (None if no log was readable) and the
     problems met, one line per unreadable log."""
-    from fesrl.logging.mcap_log import EpisodeLogError
+    from fesrl.logging.mcap_read import EpisodeLogError
 
     panels, problems, channels = [], [], ()
     for label, log, subtitle in logs:

@@ -23,7 +23,7 @@ from mcap.records import Attachment, Channel, Header, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import MCAP0_MAGIC, CompressionType, Writer
 
-from fesrl.logging.mcap_log import _TRUNCATION_ERRORS, EpisodeLogError
+from fesrl.logging.mcap_read import TRUNCATION_ERRORS, EpisodeLogError
 from fesrl.run_lock import unused
 
 PARTIAL_SUFFIX = ".partial"
@@ -64,7 +64,7 @@ def is_complete(path: Path) -> bool:
         f.seek(0)
         try:
             return make_reader(f).get_summary() is not None
-        except _TRUNCATION_ERRORS:
+        except TRUNCATION_ERRORS:
             return False
 
 
@@ -72,7 +72,7 @@ def _records(path: Path) -> Iterator[object]:
     """The records of ``path`` in file order, up to the first one that is cut short or fails its CRC."""
     with open(path, "rb") as f:
         reader = StreamReader(f, validate_crcs=True)
-        with contextlib.suppress(*_TRUNCATION_ERRORS):
+        with contextlib.suppress(*TRUNCATION_ERRORS):
             yield from reader.records
 
 

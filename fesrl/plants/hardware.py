@@ -77,6 +77,9 @@ class AngleSample:
 class AngleSource(Protocol):
     """A source of elbow-angle samples, read without blocking (a background reader keeps the newest)."""
 
+    timeouts: int
+    """Sensor reads that got no answer in time and were retried (the sample aged meanwhile)."""
+
     def latest(self) -> AngleSample | None:
         """The newest sample, or ``None`` before the first."""
 
@@ -124,6 +127,8 @@ class HardwarePlant:
         self.stop_event = stop_event or threading.Event()
         self.current_ma = np.zeros(len(self.channel_names))
         self.sample: AngleSample | None = None
+        self.max_sample_age_seen_s = 0.0
+        """The oldest sample a tick has accepted since the last reset, in s (how close the loop came to a stop)."""
         self._velocity_deg_s = 0.0
         self._closed = False
 
@@ -134,6 +139,7 @@ class HardwarePlant:
         self._guarded(self.stimulator.stop)
         self.current_ma = np.zeros(len(self.channel_names))
         self.clock.start()
+        self.max_sample_age_seen_s = 0.0
         self.sample = self._fresh_sample()
         self._velocity_deg_s = 0.0
         return self._measurement()
@@ -146,9 +152,9 @@ class HardwarePlant:
             if not self.stimulator.is_stimulating:
                 self._guarded(self.stimulator.start)  # the first step of an episode (reset stops stimulation)
             self.current_ma = np.asarray(self._guarded(self.stimulator.set_intensity, stimulation), dtype=np.float64)
-            self.clock.wait()
+            late_s = self.clock.wait()
             self._check_operator()
-            previous, self.sample = self.sample, self._fresh_sample()
+            previous, self.sample = self.sample, self._fresh_sample(late_s)
             self._update_velocity(previous, self.sample)
         return self._measurement()
 
@@ -195,7 +201,9 @@ class HardwarePlant:
             self.stop()
             raise OperatorStop("stopped by the operator; stimulation is off")
 
-    def _fresh_sample(self) -> AngleSample:
+    def _fresh_sample(self, late_s: float = 0.0) -> AngleSample:
+        """The newest angle sample, checked; ``late_s``: how late this tick woke (s), named in a stale stop so that
+        a stalled host (the loop itself late) can be told from a starved sensor."""
         try:
             sample = self.angle_source.latest()
         except Exception as error:
@@ -205,7 +213,11 @@ class HardwarePlant:
         if sample is None or now - sample.time_s > self.max_sample_age_s:
             self.stop()
             age = "no reading yet" if sample is None else f"newest reading is {now - sample.time_s:.3f} s old"
-            raise StaleSensorError(f"angle sensor: {age} (limit {self.max_sample_age_s} s); stimulation stopped")
+            raise StaleSensorError(
+                f"angle sensor: {age} (limit {self.max_sample_age_s} s; this tick woke {1e3 * late_s:.0f} ms late, "
+                f"{self.angle_source.timeouts} sensor read(s) timed out so far); stimulation stopped"
+            )
+        self.max_sample_age_seen_s = max(self.max_sample_age_seen_s, now - sample.time_s)
         if not math.isfinite(sample.angle_deg):
             self.stop()
             raise HardwareError(f"angle sensor: non-finite angle {sample.angle_deg}; stimulation stopped")
@@ -235,6 +247,11 @@ class HardwarePlant:
     def timing(self) -> JitterStats:
         """Loop jitter and overruns since the last reset."""
         return self.clock.stats()
+
+    def sensing_stats(self) -> dict[str, float | int]:
+        """The angle's health since the last reset: the oldest sample accepted at a tick (ms) and the sensor reads
+        that timed out and were retried (since the source started)."""
+        return {"angle_age_max_ms": 1e3 * self.max_sample_age_seen_s, "angle_timeouts": int(self.angle_source.timeouts)}
 
 
 def first_line(error: BaseException) -> str:

@@ -10,6 +10,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from fesrl.config import ConfigError, require_file
 from fesrl.control.pid import PidConfig, PidController, PidFileError, PidGains
+from fesrl.control.pid_output import output_map_for
 from fesrl.envs.fes_env import FesEnv
 from fesrl.envs.scenarios import make_env, simulated_scenario
 
@@ -70,7 +71,8 @@ def pid_config(cfg: DictConfig) -> PidConfig:
 
 
 def build_pid(cfg: DictConfig, gains: PidGains | None = None) -> PidController:
-    """The PID of ``cfg``: ``gains`` if given, else ``controller.gains`` (a file), else the shipped defaults."""
+    """The PID of ``cfg``: ``gains`` if given, else ``controller.gains`` (a file), else the shipped defaults; its
+    output map is the scenario's task's (``output_map_for``)."""
     scenario = cfg.scenario.name
     if gains is None:
         path = require_file(cfg, "controller.gains")
@@ -78,7 +80,8 @@ def build_pid(cfg: DictConfig, gains: PidGains | None = None) -> PidController:
             return load_gains_file(cfg, path)
         shipped = cfg.controller.default_gains[scenario]
         gains = PidGains(float(shipped.kp), float(shipped.ki), float(shipped.kd))
-    return PidController(scenario, gains, dt_s=float(cfg.scenario.env.control_period_s), config=pid_config(cfg))
+    dt_s = float(cfg.scenario.env.control_period_s)
+    return PidController(scenario, gains, dt_s, pid_config(cfg), output_map_for(scenario, dt_s))
 
 
 def simulated_config(cfg: DictConfig) -> DictConfig:
@@ -102,7 +105,7 @@ def load_gains_file(cfg: DictConfig, path: Path) -> PidController:
 
 def sac_config(cfg: DictConfig) -> Any:
     """``SACGRUConfig`` from ``controller.agent`` and the run's seed; bad values become a ``ConfigError``."""
-    from fesrl.control.sac_gru import SACGRUConfig
+    from fesrl.control.sac_gru_config import SACGRUConfig
 
     agent = OmegaConf.to_container(cfg.controller.agent, resolve=True)
     assert isinstance(agent, dict)
@@ -122,7 +125,8 @@ def new_sac(cfg: DictConfig, env: FesEnv) -> Any:
 
 def load_sac(path: Path, env: FesEnv) -> Any:
     """A trained agent from a checkpoint, checked against the env's task and channel count."""
-    from fesrl.control.sac_gru import CheckpointError, SACGRUAgent
+    from fesrl.control.sac_checkpoint import CheckpointError
+    from fesrl.control.sac_gru import SACGRUAgent
 
     try:
         return SACGRUAgent.load(path, expected_task=env.task, expected_channels=len(env.channel_names))
@@ -134,7 +138,7 @@ def check_checkpoint(cfg: DictConfig, path: Path, label: str) -> Any:
     """The ``CheckpointInfo`` of ``path``, read cheaply before anything is written; a ``ConfigError`` (starting
     with ``label``) if it cannot be read, is for another scenario, or is of another controller than the config's
     (a ``sac_gru`` checkpoint under ``controller=sac_mlp`` would run the GRU and be recorded as ``sac_mlp``)."""
-    from fesrl.control.sac_gru import CheckpointError, read_checkpoint_info
+    from fesrl.control.sac_checkpoint import CheckpointError, read_checkpoint_info
 
     try:
         info = read_checkpoint_info(path)

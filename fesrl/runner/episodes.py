@@ -83,7 +83,7 @@ def logged_episode(
 
 def channel_fitness_percent(env: FesEnv, path: Path) -> np.ndarray:
     """Mean % max force of each channel's muscles over the episode logged at ``path``, ``(T, C)``."""
-    from fesrl.logging.mcap_log import read_episode
+    from fesrl.logging.mcap_read import read_episode
 
     episode = read_episode(path)
     return group_force_percent(episode.fitness, episode.muscle_names, env.plant.channel_muscles)

@@ -12,9 +12,8 @@ from typing import Any
 _EXPORTS = {
     "fesrl.sensors.bno055": ("Bno055", "ElbowImu", "SensorError", "SensorLost", "SensorTimeout"),
     "fesrl.sensors.elbow_angle": ("AngleReading", "ElbowCalibration", "calibrate", "calibrate_two_pose"),
-    "fesrl.sensors.emulated": (
-        "ArmPose", "Bno055Emulator", "EmulatedAngleSource", "PtyBno055Server", "TcpBno055Server",
-    ),
+    "fesrl.sensors.emulated": ("ArmPose", "Bno055Emulator", "EmulatedAngleSource"),
+    "fesrl.sensors.emulated_servers": ("PtyBno055Server", "TcpBno055Server"),
 }
 _HOME = {name: module for module, names in _EXPORTS.items() for name in names}
 

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import yaml
 
-from fesrl.logging.mcap_log import read_episode
+from fesrl.logging.mcap_read import read_episode
 
 FESRL = shutil.which("fesrl") or str(Path(sys.executable).with_name("fesrl"))
 

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 import torch
 
-from fesrl.logging.mcap_log import read_episode
+from fesrl.logging.mcap_read import read_episode
 
 from .test_cli import fesrl
 

@@ -15,7 +15,7 @@ import pytest
 from mcap.exceptions import McapError
 from mcap.reader import NonSeekingReader, make_reader
 
-from fesrl.logging.mcap_log import read_episode
+from fesrl.logging.mcap_read import read_episode
 
 RATE_HZ = 100.0
 RUN_BEFORE_KILL_S = 2.25

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import pytest
 
-from fesrl.logging.mcap_log import read_episode
+from fesrl.logging.mcap_read import read_episode
 
 FESRL = [sys.executable, "-m", "fesrl.cli"]
 EVENT = re.compile(r"^stimulation (on|off).*monotonic ([0-9.]+) s")
@@ -294,7 +294,8 @@ def test_identification_through_the_devices_recovers_the_emulated_persons_arm(tm
 
     from fesrl.emulate import EmulatedPerson, PersonConfig
     from fesrl.plants.person import nominal_person
-    from fesrl.real_session import calibrate_and_identify, hardware_plant, real_env
+    from fesrl.real_session import calibrate_and_identify, real_env
+    from fesrl.session_devices import hardware_plant
 
     person = PersonConfig(strength=1.5, threshold_ma=18.0, saturation_ma=40.0)
     with EmulatedPerson("rehastim2", person) as emulated:

@@ -13,7 +13,7 @@ import pytest
 import torch
 from mcap.reader import make_reader
 
-from fesrl.logging.mcap_log import read_episode
+from fesrl.logging.mcap_read import read_episode
 
 from .test_cli import FESRL, fesrl
 from .test_cli_sac import TINY

@@ -56,6 +56,7 @@ class Angles:
     def __init__(self, clock: Clock) -> None:
         self.clock = clock
         self.frozen: AngleSample | None = None
+        self.timeouts = 0
 
     def latest(self) -> AngleSample | None:
         if self.frozen is not None:
@@ -154,9 +155,10 @@ def test_a_stale_angle_stops_stimulation_mid_hold():
     plant.apply(np.array([0.3]), 0.1)
     angles.frozen = AngleSample(50.0, clock.t, {})
     sent = len(stim.sent)
-    with pytest.raises(StaleSensorError, match="old"):
+    with pytest.raises(StaleSensorError, match=r"old .*woke 0 ms late, 0 sensor read\(s\) timed out"):
         plant.apply(np.array([0.3]), 0.2)  # ten ticks; the reading is stale after five
     assert len(stim.sent) - sent == 6 and plant.current_ma == pytest.approx([0.0])
+    assert plant.sensing_stats()["angle_age_max_ms"] == pytest.approx(100.0, abs=0.1)  # the last accepted one
 
 
 def test_an_operator_stop_mid_hold_ends_it_at_the_next_tick():

@@ -15,7 +15,7 @@ import pytest
 import fesrl
 
 PACKAGE_DIR = Path(fesrl.__file__).parent
-OPTIONAL = {"fesrl.real_session": "termios"}
+OPTIONAL = {"fesrl.real_session": "termios", "fesrl.session_devices": "termios"}
 """Modules that need a platform feature, by the module they need (skipped where it is missing)."""
 
 

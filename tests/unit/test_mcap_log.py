@@ -1,4 +1,4 @@
-"""Unit tests for fesrl.logging.mcap_log: round trips, hardware topics, errors, chunk flushing, truncation."""
+"""Unit tests for fesrl.logging.mcap_log and mcap_read: round trips, hardware topics, errors, flushing, truncation."""
 
 from __future__ import annotations
 
@@ -10,12 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fesrl.logging.mcap_log import (
-    STATE_TOPIC,
-    EpisodeLogError,
-    EpisodeWriter,
-    read_episode,
-)
+from fesrl.logging.mcap_log import STATE_TOPIC, EpisodeWriter
+from fesrl.logging.mcap_read import EpisodeLogError, read_episode
 
 CHANNELS = ["biceps", "triceps"]
 MUSCLES = ["BIClong", "BICshort", "TRIlong"]

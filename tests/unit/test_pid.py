@@ -15,8 +15,8 @@ from fesrl.control.pid import (
     PidGains,
     PidState,
     pid_step,
-    split_signed,
 )
+from fesrl.control.pid_output import CyclingPattern, split_signed
 
 WIDE = PidConfig(output_min=-100.0, output_max=100.0, derivative_filter_s=0.0)
 DT_S = 0.1
@@ -110,7 +110,7 @@ def test_invalid_gains_and_config_raise():
 def test_controllers_implement_the_protocol():
     for scenario in ("vertical", "horizontal"):
         assert isinstance(PidController(scenario), Controller)
-    assert isinstance(PidController("cycling", pattern=lambda a, c: np.ones(6)), Controller)
+    assert isinstance(PidController("cycling", output_map=CyclingPattern(0.025, lambda a, c: np.ones(6))), Controller)
 
 
 def test_vertical_maps_error_to_one_unipolar_channel():
@@ -140,8 +140,9 @@ def test_cycling_multiplies_the_cadence_pid_by_the_pattern_at_the_lookahead_angl
         calls.append((crank_angle_deg, cadence_rpm))
         return np.array([1.0, 0.0, 0.5, 0.0, 1.0, 0.0])
 
-    controller = PidController("cycling", PidGains(kp=0.02, ki=0.0, kd=0.0), dt_s=0.05, pattern=pattern)
-    assert controller.pattern_lookahead_s == pytest.approx(0.025)  # half a control period by default
+    assert PidController("cycling", dt_s=0.05).output_map == CyclingPattern(0.025)  # half a control period ahead
+    output_map = CyclingPattern(0.025, pattern)
+    controller = PidController("cycling", PidGains(kp=0.02, ki=0.0, kd=0.0), dt_s=0.05, output_map=output_map)
     obs = np.array([100.0, 40.0, 50.0])  # [crank angle deg, cadence RPM, target RPM]: 10 RPM too slow
     controller.reset(obs)
     action = controller.act(obs)
@@ -154,7 +155,7 @@ def test_cycling_default_pattern_is_de_sousas():
     pytest.importorskip("mujoco")
     from fesrl.physiology.cycling_pattern import CHANNEL_NAMES, muscle_selection_pattern
 
-    controller = PidController("cycling", PidGains(kp=1.0, ki=0.0, kd=0.0), pattern_lookahead_s=0.0)
+    controller = PidController("cycling", PidGains(kp=1.0, ki=0.0, kd=0.0), output_map=CyclingPattern(0.0))
     obs = np.array([10.0, 0.0, 40.0])
     controller.reset(obs)
     action = controller.act(obs)  # saturated PID (output 1): the action is the pattern itself

@@ -11,7 +11,9 @@ import torch
 
 from fesrl.control.base import Controller, Transition
 from fesrl.control.replay import FlatBuffer, flatten_episodes
-from fesrl.control.sac_gru import CheckpointError, SACGRUAgent, SACGRUConfig, read_checkpoint_info
+from fesrl.control.sac_checkpoint import CheckpointError, read_checkpoint_info
+from fesrl.control.sac_gru import SACGRUAgent
+from fesrl.control.sac_gru_config import SACGRUConfig
 from fesrl.envs.tasks import arm_task, cycling_task, reward_terms
 
 torch.set_num_threads(1)

@@ -7,7 +7,7 @@ train:
   checkpoint_every: 5       # episodes between checkpoints (always one at the end)
   person: null              # population: each training episode on a freshly drawn person of person=population's
                             # ranges (scenario=real: around the identified strength and threshold); null: `person`
-agent:                      # fesrl.control.sac_gru.SACGRUConfig
+agent:                      # fesrl.control.sac_gru_config.SACGRUConfig
   hidden_sizes: [256, 256]
   lr: 3.0e-4
   alpha_lr: 3.0e-4
