@@ -315,8 +315,8 @@ def write_report(paths: Sequence[Path], out_dir: Path, command: str = "fesrl rep
     lines += ["", f"{len(runs)} evaluated runs; {len(collection.skipped)} skipped (listed at the end). "
               f"Mean wall time per run: {', '.join(walls) or 'n/a'}.", "",
               "Values are mean +- sample standard deviation over seeds. " + PID_NOTE, "",
-              "## Summary", "", *summary_table(groups), "", *claims_section(groups, out_dir),
-              *population_section(members, out_dir)]  # fmt: skip
+              "## Summary", "", *(summary_table(groups) if groups else ["No runs outside the population section."]),
+              "", *claims_section(groups, out_dir), *population_section(members, out_dir)]  # fmt: skip
     for scenario in sorted({s for s, _ in groups}):
         lines += [f"## {scenario}", "", *training_section(scenario, collection, out_dir)]
         for (s, trajectory), by in sorted(groups.items()):
