@@ -105,12 +105,18 @@ def test_sweep_of_sac_and_pid_through_slurm_then_report(slurm: None, tmp_path: P
     assert "## Skipped runs\n\nNone." in text  # submitit's .submitit folder is not taken for a run
 
 
+def default_sigint() -> None:
+    """In the launcher's process: SIGINT at its default, so Python turns it into KeyboardInterrupt even when the
+    tests run in a background job (which starts with SIGINT ignored, and Python then leaves it ignored)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def test_cancelled_training_job_resumes_from_its_checkpoint_through_slurm(slurm: None, tmp_path: Path) -> None:
     sweep = tmp_path / "sweep"
     run_dir = sweep / "0_vertical_sac_gru_seed0"
     launcher = subprocess.Popen(
         [FESRL, "train", "-m", *LONG_TRAIN, *SLURM, f"hydra.sweep.dir={sweep}"], cwd=tmp_path,
-        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, preexec_fn=default_sigint,
     )  # fmt: skip
     try:
         wait_for(lambda: (run_dir / "checkpoints" / "latest.pt").is_file() or launcher.poll() is not None, 120,

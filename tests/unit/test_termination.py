@@ -28,6 +28,7 @@ def test_sigterm_raises_terminated_a_keyboard_interrupt_once(sigterm_raises: Non
 
 
 def test_deferred_holds_sigterm_and_sigint_until_the_section_ends(sigterm_raises: None) -> None:
+    before = signal.getsignal(signal.SIGINT)  # Python's default, or SIG_IGN when started in a background job
     reached_end = False
     with pytest.raises(Terminated):
         with deferred():
@@ -35,7 +36,7 @@ def test_deferred_holds_sigterm_and_sigint_until_the_section_ends(sigterm_raises
             os.kill(os.getpid(), signal.SIGINT)
             reached_end = True
     assert reached_end
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # handlers restored
+    assert signal.getsignal(signal.SIGINT) is before  # handlers restored
 
 
 def test_deferred_leaves_a_foreign_handler_in_force() -> None:
