@@ -161,8 +161,8 @@ class HardwarePlant:
     def ticks(self, dt_s: float) -> int:
         """Loop ticks in a control period of ``dt_s`` s; one that is not a whole number of them stops stimulation
         and raises ``HardwareError``."""
-        ticks = round(dt_s / self.loop_period_s)
-        if ticks < 1 or not math.isclose(dt_s, ticks * self.loop_period_s, rel_tol=1e-6):
+        ticks = whole_ticks(dt_s, self.loop_period_s)
+        if ticks is None:
             self.stop()
             raise HardwareError(f"control period {dt_s} s is not a whole number of the hardware loop's "
                                 f"{self.loop_period_s} s ticks")  # fmt: skip
@@ -252,6 +252,13 @@ class HardwarePlant:
         """The angle's health since the last reset: the oldest sample accepted at a tick (ms) and the sensor reads
         that timed out and were retried (since the source started)."""
         return {"angle_age_max_ms": 1e3 * self.max_sample_age_seen_s, "angle_timeouts": int(self.angle_source.timeouts)}
+
+
+def whole_ticks(period_s: float, loop_period_s: float) -> int | None:
+    """How many hardware-loop ticks of ``loop_period_s`` s make a control period of ``period_s`` s; None when it is
+    not a whole number of them (at least one)."""
+    ticks = round(period_s / loop_period_s)
+    return ticks if ticks >= 1 and math.isclose(period_s, ticks * loop_period_s, rel_tol=1e-6) else None
 
 
 def first_line(error: BaseException) -> str:

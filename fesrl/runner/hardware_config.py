@@ -10,6 +10,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from fesrl.config import ConfigError, require_number
 from fesrl.envs.identification import CalibrationSchedule
+from fesrl.plants.hardware import whole_ticks
 from fesrl.stim.limits import StimulationLimits
 
 HARDWARE_STIMULATORS = ("rehastim1", "rehastim2")
@@ -34,7 +35,7 @@ def check_real(cfg: DictConfig) -> None:
             raise ConfigError(f"{key}={value!r} must be a port path or URL")
     loop = require_number(cfg, "scenario.loop_period_s", low=0.0, low_open=True, high=1.0)
     period = float(cfg.scenario.env.control_period_s)
-    if round(period / loop) < 1 or abs(period / loop - round(period / loop)) > 1e-6:
+    if whole_ticks(period, float(loop)) is None:
         raise ConfigError(f"scenario.env.control_period_s={period} must be a whole number of "
                           f"scenario.loop_period_s={loop} ticks")  # fmt: skip
     require_number(cfg, "scenario.sensor.reference_angle_deg", low=0.0, high=130.0)
