@@ -21,6 +21,7 @@ from fesrl.eval.population import (
     NOMINAL_FACTOR,
     PID_FIT,
     PRETRAINED,
+    ROLES,
     IdentificationError,
     PopulationTable,
     median,
@@ -150,13 +151,11 @@ def population_section(evaluations: Sequence[Evaluation], out_dir: Path) -> list
     for trajectory, table in rmse.items():
         lines += [f"### `{trajectory}`: RMSE ({table.unit}) per person", "", *rmse_table(table), "",
                   *target_lines(table), ""]  # fmt: skip
+    roles = [r for r in ROLES if any(r in table.values for table in tv.values())]
     lines += ["### Stimulation total variation over the drawn persons", "",
-              "| trajectory | " + " | ".join(next(iter(tv.values())).roles if tv else []) + " |"]  # fmt: skip
-    if tv:
-        roles = next(iter(tv.values())).roles
-        lines.append("|---" * (len(roles) + 1) + "|")
-        for trajectory, table in tv.items():
-            lines.append(f"| `{trajectory}` | " + " | ".join(fmt_mean_std(table.over_persons(r)) for r in roles) + " |")
+              "| trajectory | " + " | ".join(roles) + " |", "|---" * (len(roles) + 1) + "|"]  # fmt: skip
+    for trajectory, table in tv.items():
+        lines.append(f"| `{trajectory}` | " + " | ".join(fmt_mean_std(table.over_persons(r)) for r in roles) + " |")
     errors = identification_errors(members)
     lines += ["", "### Identification error", "",
               "Strength is the recruitable fraction of the arm muscles' force; threshold the normalised intensity "
