@@ -17,6 +17,7 @@ stimulated at fused-tetanus rates, 30-50 Hz). A preset person instead gets back 
 
 from __future__ import annotations
 
+import gc
 import math
 import sys
 import threading
@@ -308,6 +309,10 @@ def serve(
         say(f"person {person.describe()} on channel {person.channel}{mapping}")
         say(f"rest elbow angle {emulated.rest_angle_deg:.2f} deg ({protocol})")
         say(f"overrides: {emulated.client_overrides()}")
+        # Everything set up so far lives as long as the emulator: no later collection needs to scan it, so the
+        # collector's pauses stay short and the emulated devices answer on time (fesrl.plants.collector).
+        gc.collect()
+        gc.freeze()
         deadline = math.inf if duration_s is None else time.monotonic() + duration_s
         try:
             while time.monotonic() < deadline:

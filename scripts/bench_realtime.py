@@ -7,10 +7,13 @@ reader, the hardware plant's fixed-rate loop, the env, and the shipped PID track
 
     python scripts/bench_realtime.py [--duration-s 60] [--protocols rehastim1 rehastim2] [--out bench_realtime.json]
 
-Target (issue 6): p99 jitter <= 2 ms at 50 Hz on this machine. Also reported: the duration of one control step's
-work (act, stimulator update with its ack, sensor check, logging), p50/p99, against the 20 ms period, and the load
-average after the run (this machine is shared: other jobs delay the emulator's and the IMU reader's threads, and
-with more runnable jobs than cores an angle can age past the 0.1 s limit, which ends the run as it should).
+Target (issue 6): p99 jitter <= 2 ms at 50 Hz on this machine. ``--collector held default`` runs the loop as the
+plant does (no automatic garbage collection during an episode) and with Python's default collector, observed, and
+reports the collections that ran and the longest one (``fesrl.plants.collector``). Also reported: the duration of
+one control step's work (act, stimulator update with its ack, sensor check, logging), p50/p99, against the 20 ms
+period, and the load average after the run (this machine is shared: other jobs delay the emulator's and the IMU
+reader's threads, and with more runnable jobs than cores an angle can age past the 0.1 s limit, which ends the run as
+it should).
 """
 
 from __future__ import annotations
@@ -25,6 +28,8 @@ from pathlib import Path
 
 import numpy as np
 from hydra import compose, initialize_config_module
+
+from fesrl.plants.collector import CollectorHold
 
 TARGET_P99_JITTER_MS = 2.0
 
@@ -46,10 +51,24 @@ def sine_trajectory(duration_s: float) -> np.ndarray:
     return np.column_stack([t, 60.0 + 10.0 * np.sin(2 * np.pi * t / 10.0)])
 
 
-def bench(protocol: str, duration_s: float, max_sample_age_s: float, overrides: list[str]) -> dict[str, float]:
+class ObservedCollector(CollectorHold):
+    """Python's default collector, only observed: what the hardware plant ran with before it held the collector."""
+
+    def hold(self) -> float:
+        self.pauses.install()
+        return 0.0
+
+    def release(self) -> None:
+        self.pauses.remove()
+
+
+def bench(
+    protocol: str, duration_s: float, max_sample_age_s: float, overrides: list[str], collector: str = "held"
+) -> dict[str, float]:
     from fesrl.control.pid import PidController
-    from fesrl.control.rollout import run_episode
+    from fesrl.plants.hardware import HardwareError
     from fesrl.real_session import real_env
+    from fesrl.runner.episodes import logged_episode
     from fesrl.session_devices import hardware_plant
 
     emulator, overrides = start_emulator(protocol)
@@ -59,15 +78,25 @@ def bench(protocol: str, duration_s: float, max_sample_age_s: float, overrides: 
                                      "command=eval", "progress=false",
                                      f"scenario.sensor.max_sample_age_s={max_sample_age_s}", *overrides])  # fmt: skip
         with tempfile.TemporaryDirectory() as run_dir, hardware_plant(cfg, Path(run_dir)) as plant:
+            if collector == "default":
+                plant.collector = ObservedCollector()
             env = real_env(cfg, plant)
             controller = PidController("vertical", dt_s=env.dt)
-            episode = run_episode(env, controller, options={"trajectory": sine_trajectory(duration_s)})
+            stopped, rmse = "", float("nan")
+            try:  # logged to MCAP as a session's episode is
+                episode = logged_episode(env, controller, Path(run_dir) / "bench.mcap", {"bench": protocol},
+                                         options={"trajectory": sine_trajectory(duration_s)})  # fmt: skip
+                rmse = float(episode.rmse)
+            except HardwareError as error:  # a stale angle ends the run as it would end a session
+                stopped = f"{plant.clock.elapsed_s():.1f} s in: {error}"
             stats = plant.timing()
             sensing = plant.sensing_stats()
         return {
             **stats.as_dict(),
             **sensing,
-            "tracking_rmse_deg": float(episode.rmse),
+            "collector": collector,
+            "stopped": stopped,
+            "tracking_rmse_deg": rmse,
             "duration_s": duration_s,
             "max_sample_age_s": max_sample_age_s,
             "load_average_1min_after": os.getloadavg()[0],
@@ -83,17 +112,25 @@ def main() -> None:
     parser.add_argument("--protocols", nargs="+", default=["rehastim1", "rehastim2"])
     parser.add_argument("--max-sample-age-s", type=float, default=0.1,
                         help="staleness limit of the angle (raise it on a machine busy with other jobs)")
+    parser.add_argument("--collector", nargs="+", choices=["held", "default"], default=["held"],
+                        help="held: the plant's (no automatic collection during an episode); default: Python's, "
+                        "observed (the comparison that shows what a full collection costs the loop)")
     parser.add_argument("--out", type=Path, default=Path("bench_realtime.json"))
     parser.add_argument("overrides", nargs="*", help="config overrides, e.g. scenario.sensor.timeout_s=0.1")
     args = parser.parse_args()
-    results = {p: bench(p, args.duration_s, args.max_sample_age_s, args.overrides) for p in args.protocols}
-    print(f"{'protocol':<11}{'ticks':>7}{'overruns':>10}{'p50 ms':>9}{'p99 ms':>9}{'max ms':>9}{'work p50':>10}"
-          f"{'work p99':>10}{'age max':>9}{'timeouts':>10}  target p99 <= {TARGET_P99_JITTER_MS} ms")  # fmt: skip
-    for protocol, r in results.items():
+    results = {f"{p}/{c}": bench(p, args.duration_s, args.max_sample_age_s, args.overrides, c)
+               for p in args.protocols for c in args.collector}  # fmt: skip
+    print(f"{'protocol/collector':<20}{'ticks':>7}{'overruns':>10}{'p50 ms':>9}{'p99 ms':>9}{'max ms':>9}"
+          f"{'work p50':>10}{'work p99':>10}{'age max':>9}{'timeouts':>10}{'gc runs':>9}{'gc max':>8}"
+          f"  target p99 <= {TARGET_P99_JITTER_MS} ms")  # fmt: skip
+    for name, r in results.items():
         verdict = "met" if r["jitter_p99_ms"] <= TARGET_P99_JITTER_MS else "NOT met"
-        print(f"{protocol:<11}{r['ticks']:>7}{r['overruns']:>10}{r['jitter_p50_ms']:>9.3f}{r['jitter_p99_ms']:>9.3f}"
+        print(f"{name:<20}{r['ticks']:>7}{r['overruns']:>10}{r['jitter_p50_ms']:>9.3f}{r['jitter_p99_ms']:>9.3f}"
               f"{r['jitter_max_ms']:>9.2f}{r['busy_p50_ms']:>10.2f}{r['busy_p99_ms']:>10.2f}"
-              f"{r['angle_age_max_ms']:>9.1f}{r['angle_timeouts']:>10}  {verdict}")
+              f"{r['angle_age_max_ms']:>9.1f}{r['angle_timeouts']:>10}{r['gc_collections']:>9}"
+              f"{r['gc_pause_max_ms']:>8.1f}  {verdict}")
+        if r["stopped"]:
+            print(f"  {name} stopped {r['stopped']}")
     args.out.write_text(json.dumps(results, indent=2) + "\n")
 
 

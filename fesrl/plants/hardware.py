@@ -14,12 +14,14 @@ from __future__ import annotations
 
 import math
 import threading
+import time
 from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
 
 from fesrl.plants.base import Measurement
+from fesrl.plants.collector import CollectorHold
 from fesrl.plants.realtime import FixedRateClock, JitterStats
 
 VELOCITY_FILTER_S = 0.05
@@ -125,6 +127,8 @@ class HardwarePlant:
         self.max_sample_age_s = float(max_sample_age_s)
         self.clock = clock or FixedRateClock(self.loop_period_s)
         self.stop_event = stop_event or threading.Event()
+        self.collector = CollectorHold()
+        """Automatic garbage collection is off from ``reset`` to ``stop``/``close`` (``fesrl.plants.collector``)."""
         self.current_ma = np.zeros(len(self.channel_names))
         self.sample: AngleSample | None = None
         self.max_sample_age_seen_s = 0.0
@@ -138,6 +142,9 @@ class HardwarePlant:
         del rng, randomize, target  # a person's initial state is not ours to choose
         self._guarded(self.stimulator.stop)
         self.current_ma = np.zeros(len(self.channel_names))
+        self.collector.hold()  # stimulation is off: the one full collection of the episode runs now
+        self.collector.pauses.reset()
+        self._await_reading_after(self.clock.now())
         self.clock.start()
         self.max_sample_age_seen_s = 0.0
         self.sample = self._fresh_sample()
@@ -173,6 +180,7 @@ class HardwarePlant:
         if self._closed:
             return
         self._closed = True
+        self.collector.release()
         try:
             self.stimulator.close()
         finally:
@@ -180,12 +188,14 @@ class HardwarePlant:
 
     # --- safety --------------------------------------------------------------------------------------------
     def stop(self) -> None:
-        """Stop stimulation, ignoring a device that is already gone."""
+        """Stop stimulation, ignoring a device that is already gone; the episode is over, so automatic garbage
+        collection is back on."""
         try:
             self.stimulator.stop()
         except Exception:  # stopping is best effort; the original error is what matters
             pass
         self.current_ma = np.zeros(len(self.channel_names))
+        self.collector.release()
 
     def _guarded(self, call, *args):  # type: ignore[no-untyped-def]
         try:
@@ -200,6 +210,16 @@ class HardwarePlant:
         if self.stop_event.is_set():
             self.stop()
             raise OperatorStop("stopped by the operator; stimulation is off")
+
+    def _await_reading_after(self, time_s: float, timeout_s: float = 1.0) -> None:
+        """Wait (at most ``timeout_s`` s) for a sample taken after ``time_s``: the reader thread was held up too
+        while the collection ran, and the first tick must not find that stale sample."""
+        deadline_s = time.monotonic() + timeout_s
+        while time.monotonic() < deadline_s:
+            sample = self.angle_source.latest()
+            if sample is not None and sample.time_s >= time_s:
+                return
+            time.sleep(0.002)
 
     def _fresh_sample(self, late_s: float = 0.0) -> AngleSample:
         """The newest angle sample, checked; ``late_s``: how late this tick woke (s), named in a stale stop so that
@@ -251,7 +271,13 @@ class HardwarePlant:
     def sensing_stats(self) -> dict[str, float | int]:
         """The angle's health since the last reset: the oldest sample accepted at a tick (ms) and the sensor reads
         that timed out and were retried (since the source started)."""
-        return {"angle_age_max_ms": 1e3 * self.max_sample_age_seen_s, "angle_timeouts": int(self.angle_source.timeouts)}
+        pauses = self.collector.pauses
+        return {
+            "angle_age_max_ms": 1e3 * self.max_sample_age_seen_s,
+            "angle_timeouts": int(self.angle_source.timeouts),
+            "gc_collections": pauses.collections,
+            "gc_pause_max_ms": 1e3 * pauses.longest_s,
+        }
 
 
 def whole_ticks(period_s: float, loop_period_s: float) -> int | None:

@@ -3,7 +3,9 @@ same plant runs against real ptys in tests/integration/test_real_session.py)."""
 
 from __future__ import annotations
 
+import gc
 import threading
+import weakref
 
 import numpy as np
 import pytest
@@ -68,6 +70,17 @@ class Angles:
         pass
 
 
+_OPEN: list[HardwarePlant] = []
+
+
+@pytest.fixture(autouse=True)
+def close_plants():
+    """Every plant a test made is closed after it, as ``session_plant`` does: the collector is not left held."""
+    yield
+    while _OPEN:
+        _OPEN.pop().close()
+
+
 def make_plant(stimulator: Stimulator | None = None):
     clock = Clock()
     angles = Angles(clock)
@@ -75,7 +88,65 @@ def make_plant(stimulator: Stimulator | None = None):
     plant = HardwarePlant(
         stim, angles, 0.02, max_sample_age_s=0.1, clock=FixedRateClock(0.02, now=clock.now, sleep=clock.sleep)
     )
+    _OPEN.append(plant)
     return plant, stim, angles, clock
+
+
+class Cycle:
+    """An object in a reference cycle: only the cyclic collector frees it."""
+
+    def __init__(self) -> None:
+        self.me = self
+
+
+def test_automatic_collection_is_off_from_reset_to_stop_and_the_garbage_is_collected_at_reset():
+    assert gc.isenabled()
+    plant, _, _, _ = make_plant()
+    garbage = Cycle()
+    alive = weakref.ref(garbage)
+    del garbage
+    plant.reset(np.random.default_rng(0), randomize=False)
+    assert alive() is None  # collected before the episode, with stimulation off
+    assert not gc.isenabled() and gc.get_freeze_count() > 0
+    plant.apply(np.array([0.3]), 0.1)
+    assert not gc.isenabled()
+    plant.stop()
+    assert gc.isenabled() and gc.get_freeze_count() == 0
+
+
+@pytest.mark.parametrize("ending", ["close", "stale", "operator"])
+def test_every_way_an_episode_ends_turns_collection_back_on(ending: str):
+    plant, stim, angles, clock = make_plant()
+    plant.reset(np.random.default_rng(0), randomize=False)
+    assert not gc.isenabled()
+    if ending == "close":
+        plant.close()
+    elif ending == "stale":
+        angles.frozen = AngleSample(50.0, clock.t, {})
+        with pytest.raises(StaleSensorError):
+            plant.apply(np.array([0.3]), 0.2)
+    else:
+        plant.stop_event.set()
+        with pytest.raises(OperatorStop):
+            plant.apply(np.array([0.3]), 0.02)
+    assert gc.isenabled() and gc.get_freeze_count() == 0 and not stim.is_stimulating
+
+
+def test_a_collection_during_an_episode_is_counted_and_a_caller_s_disabled_collector_stays_off():
+    plant, _, _, _ = make_plant()
+    plant.reset(np.random.default_rng(0), randomize=False)
+    assert plant.sensing_stats()["gc_collections"] == 0
+    gc.collect()  # library code may still collect explicitly
+    stats = plant.sensing_stats()
+    assert stats["gc_collections"] == 1 and stats["gc_pause_max_ms"] > 0
+    plant.stop()
+    gc.disable()
+    try:
+        plant.reset(np.random.default_rng(0), randomize=False)
+        plant.stop()
+        assert not gc.isenabled()
+    finally:
+        gc.enable()
 
 
 def test_apply_sends_then_measures_at_the_next_tick():
