@@ -47,6 +47,14 @@ class ImuAngleSource:
         """Background reads that timed out and were retried."""
         return int(self.imu.timeouts)
 
+    def reader_stats(self) -> dict[str, float]:
+        """The reader's longest read of both sensors and longest gap between new readings since ``reset_stats``,
+        in ms."""
+        return {"angle_read_max_ms": 1e3 * self.imu.longest_read_s, "angle_gap_max_ms": 1e3 * self.imu.longest_gap_s}
+
+    def reset_stats(self) -> None:
+        self.imu.longest_read_s = self.imu.longest_gap_s = 0.0
+
     def latest(self) -> AngleSample | None:
         reading, _age = self.imu.latest()
         if reading is None:

@@ -85,6 +85,12 @@ class AngleSource(Protocol):
     def latest(self) -> AngleSample | None:
         """The newest sample, or ``None`` before the first."""
 
+    def reader_stats(self) -> dict[str, float]:
+        """Diagnostics of the reader since ``reset_stats`` (e.g. its longest read and gap, ms), for the run record."""
+
+    def reset_stats(self) -> None:
+        """Restart those diagnostics (at each episode's reset)."""
+
     def close(self) -> None:
         """Release the sensor."""
 
@@ -144,6 +150,7 @@ class HardwarePlant:
         self.current_ma = np.zeros(len(self.channel_names))
         self.collector.hold()  # stimulation is off: the one full collection of the episode runs now
         self.collector.pauses.reset()
+        self.angle_source.reset_stats()
         self._await_reading_after(self.clock.now())
         self.clock.start()
         self.max_sample_age_seen_s = 0.0
@@ -235,7 +242,8 @@ class HardwarePlant:
             age = "no reading yet" if sample is None else f"newest reading is {now - sample.time_s:.3f} s old"
             raise StaleSensorError(
                 f"angle sensor: {age} (limit {self.max_sample_age_s} s; this tick woke {1e3 * late_s:.0f} ms late, "
-                f"{self.angle_source.timeouts} sensor read(s) timed out so far); stimulation stopped"
+                f"{self.angle_source.timeouts} sensor read(s) timed out so far; {reader_summary(self.angle_source)});"
+                " stimulation stopped"
             )
         self.max_sample_age_seen_s = max(self.max_sample_age_seen_s, now - sample.time_s)
         if not math.isfinite(sample.angle_deg):
@@ -277,7 +285,13 @@ class HardwarePlant:
             "angle_timeouts": int(self.angle_source.timeouts),
             "gc_collections": pauses.collections,
             "gc_pause_max_ms": 1e3 * pauses.longest_s,
+            **self.angle_source.reader_stats(),
         }
+
+
+def reader_summary(source: AngleSource) -> str:
+    """The reader's diagnostics as ``name=value`` words, for a stale stop's message."""
+    return "reader: " + ", ".join(f"{name}={value:.0f}" for name, value in source.reader_stats().items())
 
 
 def whole_ticks(period_s: float, loop_period_s: float) -> int | None:

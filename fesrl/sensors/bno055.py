@@ -275,6 +275,11 @@ class ElbowImu:
         self._thread: threading.Thread | None = None
         self.timeouts = 0
         """Background reads that timed out and were retried."""
+        self.longest_read_s = 0.0
+        """The longest background read of both sensors, in s (long: the sensors or their link answered late)."""
+        self.longest_gap_s = 0.0
+        """The longest time between two new background readings, in s (long with short reads: the reader thread
+        itself was held up)."""
 
     @classmethod
     def from_ports(
@@ -358,8 +363,9 @@ class ElbowImu:
         self._thread.start()
 
     def _run(self, period_s: float) -> None:
-        next_s = time.monotonic()
+        next_s = last_s = time.monotonic()
         while not self._stop.is_set():
+            started_s = time.monotonic()
             try:
                 reading = self.read()
             except SensorTimeout:
@@ -373,6 +379,9 @@ class ElbowImu:
                 return
             with self._lock:
                 self._latest = reading
+            now_s = time.monotonic()
+            self.longest_read_s = max(self.longest_read_s, now_s - started_s)
+            self.longest_gap_s, last_s = max(self.longest_gap_s, now_s - last_s), now_s
             next_s = max(next_s + period_s, time.monotonic())
             self._stop.wait(next_s - time.monotonic())
 

@@ -66,6 +66,12 @@ class Angles:
         t = self.clock.t
         return AngleSample(30.0 + 10.0 * t, t, {"q_w": 1.0})
 
+    def reader_stats(self) -> dict[str, float]:
+        return {"angle_gap_max_ms": 12.0}
+
+    def reset_stats(self) -> None:
+        pass
+
     def close(self) -> None:
         pass
 
