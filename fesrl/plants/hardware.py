@@ -29,6 +29,13 @@ VELOCITY_FILTER_S = 0.05
 50 Hz are noisy; 50 ms keeps the filter well inside the elbow's FES bandwidth (activation T_a = 0.26 s)."""
 
 
+LATE_TICK_S = 0.01
+"""A loop tick that wakes at least this late (s) was held up with the whole host, the IMU reader thread included."""
+STALL_GRACE_S = 0.02
+"""After such a tick, the reader gets this long (s: two reads at the default 100 Hz) to deliver a new angle before
+the staleness check runs: the check then judges the sensor, not the host's pause (``docs/realtime.md``)."""
+
+
 class HardwareError(RuntimeError):
     """A hardware session cannot go on; the stimulator has been stopped. The message is one line."""
 
@@ -228,15 +235,24 @@ class HardwarePlant:
                 return
             time.sleep(0.002)
 
-    def _fresh_sample(self, late_s: float = 0.0) -> AngleSample:
-        """The newest angle sample, checked; ``late_s``: how late this tick woke (s), named in a stale stop so that
-        a stalled host (the loop itself late) can be told from a starved sensor."""
+    def _newest(self) -> AngleSample | None:
         try:
-            sample = self.angle_source.latest()
+            return self.angle_source.latest()
         except Exception as error:
             self.stop()
             raise HardwareError(f"angle sensor: {first_line(error)}") from error
+
+    def _fresh_sample(self, late_s: float = 0.0) -> AngleSample:
+        """The newest angle sample, checked; ``late_s``: how late this tick woke (s). After a tick at least
+        ``LATE_TICK_S`` late, a stale sample gets ``STALL_GRACE_S`` to be replaced before the check; the lateness is
+        named in a stale stop, so that a stalled host can be told from a starved sensor."""
+        sample = self._newest()
         now = self.clock.now()
+        if late_s >= LATE_TICK_S and (sample is None or now - sample.time_s > self.max_sample_age_s):
+            self._await_reading_after(-math.inf if sample is None else math.nextafter(sample.time_s, math.inf),
+                                      timeout_s=STALL_GRACE_S)  # fmt: skip
+            sample = self._newest()
+            now = self.clock.now()
         if sample is None or now - sample.time_s > self.max_sample_age_s:
             self.stop()
             age = "no reading yet" if sample is None else f"newest reading is {now - sample.time_s:.3f} s old"

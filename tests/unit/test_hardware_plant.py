@@ -17,13 +17,16 @@ from fesrl.plants.realtime import FixedRateClock
 class Clock:
     def __init__(self) -> None:
         self.t = 0.0
+        self.stall_s = 0.0
+        """Added to the next sleep once: the whole host paused."""
 
     def now(self) -> float:
         self.t += 1e-6
         return self.t
 
     def sleep(self, s: float) -> None:
-        self.t += s
+        self.t += s + self.stall_s
+        self.stall_s = 0.0
 
 
 class Stimulator:
@@ -58,10 +61,13 @@ class Angles:
     def __init__(self, clock: Clock) -> None:
         self.clock = clock
         self.frozen: AngleSample | None = None
+        self.frozen_reads = -1
+        """How many more reads return ``frozen`` (-1: all of them)."""
         self.timeouts = 0
 
     def latest(self) -> AngleSample | None:
-        if self.frozen is not None:
+        if self.frozen is not None and self.frozen_reads != 0:
+            self.frozen_reads -= 1 if self.frozen_reads > 0 else 0
             return self.frozen
         t = self.clock.t
         return AngleSample(30.0 + 10.0 * t, t, {"q_w": 1.0})
@@ -236,6 +242,39 @@ def test_a_stale_angle_stops_stimulation_mid_hold():
         plant.apply(np.array([0.3]), 0.2)  # ten ticks; the reading is stale after five
     assert len(stim.sent) - sent == 6 and plant.current_ma == pytest.approx([0.0])
     assert plant.sensing_stats()["angle_age_max_ms"] == pytest.approx(100.0, abs=0.1)  # the last accepted one
+
+
+def test_after_a_host_stall_the_reader_gets_a_grace_to_deliver_a_new_angle():
+    """The whole host paused 95 ms (the loop and the reader with it): the newest angle is stale when the late tick
+    looks, but the reader's next reading arrives within the grace, so stimulation goes on."""
+    plant, stim, angles, clock = make_plant()
+    plant.reset(np.random.default_rng(0), randomize=False)
+    plant.apply(np.array([0.3]), 0.02)
+    angles.frozen, angles.frozen_reads = AngleSample(50.0, clock.t, {}), 1  # from before the stall
+    clock.stall_s = 0.095
+    m = plant.apply(np.array([0.3]), 0.02)
+    assert stim.is_stimulating and m.values[0] < 40.0  # the fresh reading (30 deg + 10 deg/s), not the frozen 50
+    assert plant.timing().max_ms >= 90.0  # the tick did wake that late
+
+
+def test_after_a_host_stall_a_dead_sensor_still_stops_stimulation():
+    plant, stim, angles, clock = make_plant()
+    plant.reset(np.random.default_rng(0), randomize=False)
+    plant.apply(np.array([0.3]), 0.02)
+    angles.frozen = AngleSample(50.0, clock.t, {})
+    clock.stall_s = 0.095
+    with pytest.raises(StaleSensorError, match=r"woke 95 ms late"):
+        plant.apply(np.array([0.3]), 0.02)
+    assert not stim.is_stimulating and plant.current_ma == pytest.approx([0.0])
+
+
+def test_without_a_late_tick_a_stale_angle_stops_at_once():
+    plant, stim, angles, clock = make_plant()
+    plant.reset(np.random.default_rng(0), randomize=False)
+    angles.frozen, angles.frozen_reads = AngleSample(50.0, clock.t - 0.2, {}), 1  # the next read would be fresh
+    with pytest.raises(StaleSensorError, match=r"woke 0 ms late"):
+        plant.apply(np.array([0.3]), 0.02)
+    assert not stim.is_stimulating
 
 
 def test_an_operator_stop_mid_hold_ends_it_at_the_next_tick():
