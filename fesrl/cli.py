@@ -64,8 +64,20 @@ def missing_config_message(error: MissingConfigException) -> str:
     missing = error.missing_cfg_file or ""
     group, _, option = missing.rpartition("/")
     if group and error.options is not None:
-        return f"unknown {group} option {option!r}; choose one of: {', '.join(error.options)}"
+        choices = [name for name in error.options if not name.startswith("base_")]  # schemas, not choices
+        return f"unknown {group} option {option!r}; choose one of: {', '.join(choices)}"
     return str(error).splitlines()[0]
+
+
+def composition_message(error: Exception) -> str:
+    """One line from a Hydra/OmegaConf error while composing: the override and why its value does not fit."""
+    message = str(error).strip().splitlines()[0]
+    if message.startswith("Could not override"):
+        return f"{message.rstrip('.')}: no such key in this config (check the controller/scenario chosen)"
+    cause = error.__cause__
+    if message.startswith("Error merging override") and cause is not None and str(cause).strip():
+        return f"{message}: {str(cause).strip().splitlines()[0]}"
+    return message
 
 
 def precheck(command: str, overrides: list[str]) -> None:
@@ -81,10 +93,7 @@ def precheck(command: str, overrides: list[str]) -> None:
     except MissingConfigException as error:
         fail(missing_config_message(error))
     except (HydraException, OmegaConfBaseException) as error:
-        message = str(error).strip().splitlines()[0]
-        if message.startswith("Could not override"):
-            message = f"{message.rstrip('.')}: no such key in this config (check the controller/scenario chosen)"
-        fail(message)
+        fail(composition_message(error))
     except ConfigError as error:
         fail(str(error))
     except NothingToDo as note:
@@ -108,7 +117,7 @@ def run_dirs(command: str, overrides: list[str]) -> tuple[Path, Path | None]:
             HydraConfig.instance().set_config(cfg)  # for ${hydra:job.name} in hydra.run.dir
             run_dir = Path(os.path.abspath(str(cfg.hydra.run.dir)))
     except (HydraException, OmegaConfBaseException) as error:
-        fail(str(error).strip().splitlines()[0])
+        fail(composition_message(error))
     finally:
         HydraConfig.instance().cfg = None
     return run_dir, None if cfg.resume is None else Path(os.path.abspath(str(cfg.resume)))
@@ -319,7 +328,7 @@ def emulate(args: list[str]) -> None:
     except MissingConfigException as error:
         fail(missing_config_message(error))
     except (HydraException, OmegaConfBaseException) as error:
-        fail(str(error).strip().splitlines()[0])
+        fail(composition_message(error))
     if cfg.stimulator.name not in PROTOCOLS:
         fail(f"emulate needs stimulator=rehastim1 or rehastim2, not stimulator={cfg.stimulator.name}")
     settings = dict(cfg.stimulator.emulator)

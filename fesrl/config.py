@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
-from fesrl.envs.trajectories import MAX_TRAJECTORY_S
+from fesrl.config_schema import Range
+
+_POSITIVE = Range(low=0.0, low_open=True)
 
 
 class ConfigError(ValueError):
@@ -22,48 +25,6 @@ class NothingToDo(Exception):
 
 def _get(cfg: DictConfig, key: str) -> Any:
     return OmegaConf.select(cfg, key, throw_on_missing=False)
-
-
-def require_number(
-    cfg: DictConfig,
-    key: str,
-    *,
-    low: float | None = None,
-    high: float | None = None,
-    low_open: bool = False,
-    integer: bool = False,
-    optional: bool = False,
-) -> float | int | None:
-    """The number at ``key``, checked against its type and range; raises ``ConfigError`` naming the value."""
-    value = _get(cfg, key)
-    if value is None and optional:
-        return None
-    kind = "an integer" if integer else "a number"
-    if isinstance(value, bool) or not isinstance(value, int | float) or (integer and not isinstance(value, int)):
-        raise ConfigError(f"{key}={value!r} must be {kind}")
-    if not math.isfinite(value):
-        raise ConfigError(f"{key}={value!r} must be finite")
-    if low is not None and (value <= low if low_open else value < low):
-        raise ConfigError(f"{key}={value!r} must be {'>' if low_open else '>='} {low}")
-    if high is not None and value > high:
-        raise ConfigError(f"{key}={value!r} must be <= {high}")
-    return value
-
-
-def require_bool(cfg: DictConfig, key: str) -> bool:
-    """The boolean at ``key`` (``true``/``false`` on the command line; not a string, not a number)."""
-    value = _get(cfg, key)
-    if not isinstance(value, bool):
-        raise ConfigError(f"{key}={value!r} must be true or false")
-    return value
-
-
-def require_choice(cfg: DictConfig, key: str, choices: tuple[Any, ...]) -> Any:
-    """The value at ``key``, one of ``choices``."""
-    value = _get(cfg, key)
-    if value not in choices:
-        raise ConfigError(f"{key}={value!r} is not one of {', '.join(map(str, choices))}")
-    return value
 
 
 def require_file(cfg: DictConfig, key: str, optional: bool = True) -> Path | None:
@@ -80,18 +41,46 @@ def require_file(cfg: DictConfig, key: str, optional: bool = True) -> Path | Non
 
 
 def check_common(cfg: DictConfig) -> None:
-    """Checks every command needs: seed, scenario env settings, stimulator limits, task trajectory."""
-    require_number(cfg, "seed", low=0, integer=True)
-    require_bool(cfg, "progress")
+    """Checks every command needs: the schema's types and ranges (``check_schema``), the person, the task's file."""
+    check_schema(cfg)
     check_person(cfg)
-    require_number(cfg, "scenario.env.control_period_s", low=0.0, low_open=True, high=1.0)
-    require_number(cfg, "scenario.env.episode_s", low=0.0, low_open=True, high=MAX_TRAJECTORY_S)
-    require_number(cfg, "scenario.env.error_scale", low=0.0, low_open=True)
-    require_number(cfg, "scenario.env.stimulation_change_weight", low=0.0)
-    require_number(cfg, "scenario.env.crank_load_nm_s_rad", low=0.0, optional=True)  # cycling only
-    require_number(cfg, "stimulator.max_intensity", low=0.0, low_open=True, high=1.0)
-    require_number(cfg, "stimulator.max_slew_per_s", low=0.0, low_open=True, optional=True)
     require_file(cfg, "task.trajectory")
+
+
+def check_schema(node: DictConfig, prefix: str = "") -> None:
+    """Every value of ``node`` and its sub-configs against the field it fills in ``fesrl.config_schema``: set (not
+    ``???``), inside its ``Range``, a strict ``true``/``false``, one of its choices. OmegaConf checked the types when
+    the config was composed."""
+    node_type = OmegaConf.get_type(node)
+    fields = {f.name: f for f in dataclasses.fields(node_type)} if dataclasses.is_dataclass(node_type) else {}
+    for name in node:
+        key = f"{prefix}{name}"
+        if OmegaConf.is_missing(node, name):
+            raise ConfigError(f"{key} must be set (it has no default)")
+        value = node[name]
+        if isinstance(value, DictConfig):
+            check_schema(value, f"{key}.")
+        spec = fields[name].metadata if name in fields else {}
+        if "range" in spec and value is not None:
+            check_range(key, value, spec["range"])
+        if spec.get("strict_bool") and not isinstance(value, bool):
+            raise ConfigError(f"{key}={value!r} must be true or false")
+        if "choices" in spec and value not in spec["choices"]:
+            shown = ", ".join("null" if c is None else str(c) for c in spec["choices"])
+            raise ConfigError(f"{key}={value!r} is not one of {shown}")
+
+
+def check_range(key: str, value: Any, allowed: Range) -> None:
+    """``value`` is a finite number inside ``allowed`` (a ``fesrl.config_schema.Range``)."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ConfigError(f"{key}={value!r} must be a number")
+    if not math.isfinite(value):
+        raise ConfigError(f"{key}={value!r} must be finite")
+    low, high = allowed.low, allowed.high
+    if low is not None and (value <= low if allowed.low_open else value < low):
+        raise ConfigError(f"{key}={value!r} must be {'>' if allowed.low_open else '>='} {low}")
+    if high is not None and value > high:
+        raise ConfigError(f"{key}={value!r} must be <= {high}")
 
 
 def check_person(cfg: DictConfig) -> None:
@@ -108,35 +97,21 @@ def check_person(cfg: DictConfig) -> None:
 
 
 def check_pid(cfg: DictConfig) -> None:
-    """Checks of the PID controller's settings (gains, tuning budget, bounds)."""
-    for scenario in ("vertical", "horizontal", "cycling"):
-        for gain in ("kp", "ki", "kd"):
-            require_number(cfg, f"controller.default_gains.{scenario}.{gain}", low=0.0)
+    """Checks of the PID controller's settings the schema cannot state: the gains file, the bounds' order."""
     require_file(cfg, "controller.gains")
-    require_number(cfg, "controller.derivative_filter_s", low=0.0, optional=True)
-    require_number(cfg, "controller.tune.evaluations", low=1, integer=True)
-    require_number(cfg, "controller.tune.episodes_per_evaluation", low=1, integer=True)
-    require_number(cfg, "controller.tune.episode_s", low=0.0, low_open=True)
-    require_number(cfg, "controller.tune.sigma0", low=0.0, low_open=True)
-    require_number(cfg, "controller.tune.workers", low=1, integer=True)
-    require_number(cfg, "controller.tune.tv_weight", low=0.0)
-    if _get(cfg, "controller.tune.start_gains") is not None:
+    start = cfg.controller.tune.start_gains
+    if start is not None:
+        if set(start) != {"kp", "ki", "kd"}:
+            raise ConfigError(f"controller.tune.start_gains={dict(start)} must have exactly kp, ki and kd")
         for gain in ("kp", "ki", "kd"):
-            require_number(cfg, f"controller.tune.start_gains.{gain}", low=0.0, low_open=True)
-    low, high = _get(cfg, "controller.tune.log10_gain_bounds.low"), _get(cfg, "controller.tune.log10_gain_bounds.high")
-    for key in ("low", "high"):
-        require_number(cfg, f"controller.tune.log10_gain_bounds.{key}", low=-12.0, high=6.0)
-    if not low < high:
-        raise ConfigError(f"controller.tune.log10_gain_bounds: low={low} must be < high={high}")
+            check_range(f"controller.tune.start_gains.{gain}", start[gain], _POSITIVE)
+    bounds = cfg.controller.tune.log10_gain_bounds
+    if not bounds.low < bounds.high:
+        raise ConfigError(f"controller.tune.log10_gain_bounds: low={bounds.low} must be < high={bounds.high}")
 
 
 def check_sac(cfg: DictConfig) -> None:
-    """Checks of the SAC controllers' training settings (the agent's own config validates the rest)."""
-    require_number(cfg, "controller.train.episodes", low=1, integer=True)
-    require_number(cfg, "controller.train.checkpoint_every", low=1, integer=True)
-    person = cfg.controller.train.get("person")
-    if person is not None and person != "population":
-        raise ConfigError(f"controller.train.person={person!r} must be null or population")
+    """Checks of the SAC controllers' settings the schema cannot state (``SACGRUConfig`` checks the agent's)."""
     require_file(cfg, "controller.checkpoint")
 
 

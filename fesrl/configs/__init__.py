@@ -16,3 +16,7 @@ warnings.filterwarnings(
     message=r"\s*'hydra/launcher/(joblib|submitit_local|submitit_slurm)' is validated against ConfigStore schema",
     category=UserWarning,
 )
+
+from fesrl.config_schema import register  # noqa: E402  (after the filter: Hydra may warn while storing)
+
+register()

@@ -36,17 +36,6 @@ from fesrl.envs.tasks import TaskSpec, arm_task, cycling_task
 SCENARIOS = ("vertical", "horizontal", "cycling")
 PID_FILE_FORMAT = "fesrl-pid-v1"
 
-CONTROL_PERIOD_S = {"vertical": 0.1, "horizontal": 0.1, "cycling": 0.05}
-"""Default control period of each scenario (``fesrl.envs.scenarios.scenario_defaults``)."""
-
-DERIVATIVE_FILTER_S = {"vertical": 0.0, "horizontal": 0.0, "cycling": 0.1}
-"""Default time constant (s) of the low-pass before the derivative. Arm: none. The simulated angle is noise-free,
-and the filter's lag costs phase margin that the 10 Hz loop (0.26 s activation lag plus the held sample) lacks
-(docs/notes.md, "PID"). On hardware with a noisy angle sensor, set a filter and re-tune. Cycling: the cadence ripples
-within each crank turn (the legs push in turn); 0.1 s keeps an unfiltered derivative from amplifying the 20 Hz
-sample-to-sample jitter (tuned Kd is ~0)."""
-
-
 DT_TOLERANCE_S = 1e-9
 """A gains file's ``dt_s`` matches a control period within this (s)."""
 
@@ -113,10 +102,11 @@ class PidConfig:
     @classmethod
     def for_scenario(cls, scenario: str, **overrides: float) -> PidConfig:
         """The default config of ``scenario``: the output range of its output map (``output_map_for``: [-1, 1] for
-        ``horizontal``'s signed split, else [0, 1]); derivative filter ``DERIVATIVE_FILTER_S[scenario]``."""
+        ``horizontal``'s signed split, else [0, 1]); the packaged derivative filter
+        (``shipped_derivative_filter_s``)."""
         _check_scenario(scenario)
-        output_min, output_max = output_map_for(scenario, CONTROL_PERIOD_S[scenario]).output_range
-        default = cls(output_min=output_min, output_max=output_max, derivative_filter_s=DERIVATIVE_FILTER_S[scenario])
+        output_min, output_max = output_map_for(scenario, default_control_period_s(scenario)).output_range
+        default = cls(output_min, output_max, derivative_filter_s=shipped_derivative_filter_s(scenario))
         return replace(default, **overrides)
 
 
@@ -181,13 +171,33 @@ def _task(scenario: str) -> TaskSpec:
     return cycling_task() if scenario == "cycling" else arm_task(scenario)
 
 
+def _packaged(*path: str) -> dict:
+    """A packaged config file (``fesrl/configs/...``), the same one the CLI composes."""
+    values = yaml.safe_load(resources.files("fesrl").joinpath("configs", *path).read_text())
+    return values if isinstance(values, dict) else {}
+
+
 def shipped_gains(scenario: str) -> PidGains:
-    """The shipped gains of ``scenario``: ``default_gains`` of the packaged ``fesrl/configs/controller/pid.yaml``,
-    the one place they are written (the CLI composes the same file)."""
+    """The shipped gains of ``scenario``: ``shipped_gains`` of the packaged
+    ``configs/pairings/controller_scenario/pid_<scenario>.yaml``, the one place they are written."""
     _check_scenario(scenario)
-    text = (resources.files("fesrl") / "configs" / "controller" / "pid.yaml").read_text()
-    values = yaml.safe_load(text)["default_gains"][scenario]
+    values = _packaged("pairings", "controller_scenario", f"pid_{scenario}.yaml")["shipped_gains"]
     return PidGains(float(values["kp"]), float(values["ki"]), float(values["kd"]))
+
+
+def shipped_derivative_filter_s(scenario: str) -> float:
+    """The derivative filter (s) the CLI gives ``scenario``'s PID: its pairing file's, else
+    ``controller/pid.yaml``'s."""
+    _check_scenario(scenario)
+    pairing = _packaged("pairings", "controller_scenario", f"pid_{scenario}.yaml")
+    return float(pairing.get("derivative_filter_s", _packaged("controller", "pid.yaml")["derivative_filter_s"]))
+
+
+def default_control_period_s(scenario: str) -> float:
+    """``scenario``'s control period (s): ``env.control_period_s`` of the packaged
+    ``configs/scenario/<scenario>.yaml``."""
+    _check_scenario(scenario)
+    return float(_packaged("scenario", f"{scenario}.yaml")["env"]["control_period_s"])
 
 
 class PidController:
@@ -213,7 +223,7 @@ class PidController:
         _check_scenario(scenario)
         self.scenario = scenario
         self.gains = shipped_gains(scenario) if gains is None else gains
-        self.dt_s = CONTROL_PERIOD_S[scenario] if dt_s is None else float(dt_s)
+        self.dt_s = default_control_period_s(scenario) if dt_s is None else float(dt_s)
         if not self.dt_s > 0:
             raise ValueError(f"dt_s must be > 0, got {self.dt_s}")
         self.config = PidConfig.for_scenario(scenario) if config is None else config

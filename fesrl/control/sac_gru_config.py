@@ -28,7 +28,7 @@ class SACGRUConfig:
     would let the policy hold a channel nearer 0 intensity; every scenario keeps -1 (docs/notes.md, "SAC-GRU")."""
     batch_size: int = 256
     """Transitions per SAC update."""
-    updates_per_episode: int = 1000
+    updates_per_episode: int = 300
     """SAC updates in each learning phase."""
     buffer_capacity_steps: int = 200_000
     """Raw control steps kept in the replay (oldest episodes dropped first)."""

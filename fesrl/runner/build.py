@@ -63,11 +63,8 @@ def envs_across_persons(cfg: DictConfig, kwargs: dict[str, Any], scenario: str) 
 
 
 def pid_config(cfg: DictConfig) -> PidConfig:
-    """Fixed PID settings: the scenario's defaults, with ``controller.derivative_filter_s`` if set."""
-    filter_s = cfg.controller.derivative_filter_s
-    if filter_s is None:
-        return PidConfig.for_scenario(cfg.scenario.name)
-    return PidConfig.for_scenario(cfg.scenario.name, derivative_filter_s=float(filter_s))
+    """Fixed PID settings: the output range of the scenario's output map, ``controller.derivative_filter_s``."""
+    return PidConfig.for_scenario(cfg.scenario.name, derivative_filter_s=float(cfg.controller.derivative_filter_s))
 
 
 def build_pid(cfg: DictConfig, gains: PidGains | None = None) -> PidController:
@@ -78,7 +75,7 @@ def build_pid(cfg: DictConfig, gains: PidGains | None = None) -> PidController:
         path = require_file(cfg, "controller.gains")
         if path is not None:
             return load_gains_file(cfg, path)
-        shipped = cfg.controller.default_gains[scenario]
+        shipped = cfg.controller.shipped_gains
         gains = PidGains(float(shipped.kp), float(shipped.ki), float(shipped.kd))
     dt_s = float(cfg.scenario.env.control_period_s)
     return PidController(scenario, gains, dt_s, pid_config(cfg), output_map_for(scenario, dt_s))

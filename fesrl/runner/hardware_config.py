@@ -8,7 +8,7 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
-from fesrl.config import ConfigError, require_number
+from fesrl.config import ConfigError
 from fesrl.envs.identification import CalibrationSchedule
 from fesrl.plants.hardware import whole_ticks
 from fesrl.stim.limits import StimulationLimits
@@ -23,9 +23,6 @@ def check_real(cfg: DictConfig) -> None:
         raise ConfigError(f"scenario=real needs stimulator=rehastim1|rehastim2|sim, not {cfg.stimulator.name}")
     if cfg.command == "tune":
         raise ConfigError("scenario=real: `fesrl train scenario=real controller=pid` tunes on the fitted model")
-    require_number(cfg, "scenario.finetune.episodes", low=0, integer=True)
-    require_number(cfg, "scenario.finetune.episode_s", low=0.0, low_open=True)
-    require_number(cfg, "scenario.identification.max_evaluations", low=1, integer=True)
     calibration_schedule(cfg)
     if cfg.stimulator.name == "sim":
         return
@@ -33,17 +30,11 @@ def check_real(cfg: DictConfig) -> None:
         value = OmegaConf.select(cfg, key)
         if not isinstance(value, str) or not value:
             raise ConfigError(f"{key}={value!r} must be a port path or URL")
-    loop = require_number(cfg, "scenario.loop_period_s", low=0.0, low_open=True, high=1.0)
+    loop = float(cfg.scenario.loop_period_s)
     period = float(cfg.scenario.env.control_period_s)
     if whole_ticks(period, float(loop)) is None:
         raise ConfigError(f"scenario.env.control_period_s={period} must be a whole number of "
                           f"scenario.loop_period_s={loop} ticks")  # fmt: skip
-    require_number(cfg, "scenario.sensor.reference_angle_deg", low=0.0, high=130.0)
-    require_number(cfg, "scenario.sensor.calibration_samples", low=1, integer=True)
-    require_number(cfg, "scenario.sensor.rate_hz", low=0.0, low_open=True)
-    require_number(cfg, "scenario.sensor.max_sample_age_s", low=0.0, low_open=True)
-    require_number(cfg, "scenario.sensor.timeout_s", low=0.0, low_open=True)
-    require_number(cfg, "stimulator.max_session_s", low=0.0, low_open=True, optional=True)
     stimulator_settings(cfg)
     for key in ("stimulator.port", "scenario.sensor.upper_arm_port", "scenario.sensor.forearm_port"):
         value = str(OmegaConf.select(cfg, key))
@@ -76,8 +67,6 @@ def stimulator_settings(cfg: DictConfig) -> dict[str, Any]:
     if not channels or any(isinstance(c, bool) or not isinstance(c, int) or not 1 <= c <= 8 for c in channels) \
             or channels != sorted(set(channels)):  # fmt: skip
         raise ConfigError(f"stimulator.channels={s.channels} must be device channels 1-8, strictly ascending")
-    require_number(cfg, "stimulator.frequency_hz", low=0.0, low_open=True)
-    require_number(cfg, "stimulator.ack_timeout_s", low=0.0, low_open=True)
     per_channel = {"current_min_ma": s.current_min_ma, "current_max_ma": s.current_max_ma,
                    "pulse_width_us": s.pulse_width_us}  # fmt: skip
     for key, values in per_channel.items():

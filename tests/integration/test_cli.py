@@ -55,7 +55,7 @@ def test_paper_exact_cycling_pid_eval_has_de_sousas_gains_and_a_muscle_pattern_f
                    f"hydra.run.dir={run_dir}", "progress=false", cwd=tmp_path)  # fmt: skip
     assert result.returncode == 0, result.stderr[-2000:]
     config = yaml.safe_load((run_dir / "config.yaml").read_text())
-    assert config["controller"]["default_gains"]["cycling"] == {"kp": 0.10472, "ki": 0.047124, "kd": 0.0}
+    assert config["controller"]["shipped_gains"] == {"kp": 0.10472, "ki": 0.047124, "kd": 0.0}
     assert (run_dir / "figures" / "muscle_pattern_cadence.png").stat().st_size > 10_000
     assert (run_dir / "figures" / "muscle_pattern_cadence.svg").is_file()
 
@@ -111,14 +111,14 @@ def test_cfg_job_prints_the_config(tmp_path: Path) -> None:
     [
         (["controller=nosuch"], "unknown controller option 'nosuch'; choose one of: pid, sac_gru, sac_mlp"),
         (["scenario=moon"], "unknown scenario option 'moon'; choose one of: cycling, horizontal, real, vertical"),
-        (["seed=abc"], "seed='abc' must be an integer"),
+        (["seed=abc"], "Error merging override seed=abc: Value 'abc' of type 'str' could not be converted to Integer"),
         (["stimulator.max_intensity=1.5"], "stimulator.max_intensity=1.5 must be <= 1.0"),
-        (["controller=pid", "controller.default_gains.vertical.kp=-0.1"], "vertical.kp=-0.1 must be >= 0"),
+        (["controller=pid", "controller.shipped_gains.kp=-0.1"], "controller.shipped_gains.kp=-0.1 must be >= 0"),
         (["controller=pid", "controller.tune.evaluations=0"], "controller.tune.evaluations=0 must be >= 1"),
         (["controller=pid", "controller.gains=missing.yaml"], "controller.gains=missing.yaml: no such file"),
         (["controller.train.episodes=0"], "controller.train.episodes=0 must be >= 1"),
         (["controller.agent.gamma=1.5"], "controller.agent"),
-        (["controller.default_gains.vertical.kp=1"], "controller.default_gains"),
+        (["controller.shipped_gains.kp=1"], "controller.shipped_gains"),  # a PID setting under controller=sac_gru
         (["controller=pid", "task.trajectory=nofile.csv"], "task.trajectory=nofile.csv: no such file"),
         (["controller=pid", "person.fatigue.model=sleepy"], "fatigue.model='sleepy' is not one of"),
         (["controller=pid", "scenario.env.control_period_s=0.003"],

@@ -111,7 +111,7 @@ def pid_cases() -> list[tuple[list[str], str]]:
         "controller.tune.workers": ["0"],
         "controller.tune.tv_weight": ["-1", "nan"],
         "controller.derivative_filter_s": ["-0.1", "abc"],
-        "controller.default_gains.vertical.kp": ["-1", "abc"],
+        "controller.shipped_gains.kp": ["-1", "abc"],
         "controller.tune.log10_gain_bounds.low": ["5", "-100"],
         "controller.tune.start_gains": ["{kp:0,ki:1,kd:1}", "{kp:-1,ki:1,kd:1}"],
     }

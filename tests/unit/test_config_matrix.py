@@ -103,5 +103,5 @@ def test_paper_exact_is_the_papers_reward_and_de_sousas_cycling_gains(scenario: 
         assert (gains.kp, gains.ki, gains.kd) == pytest.approx((2 * 3.14159265 / 60, 0.45 * 2 * 3.14159265 / 60, 0.0),
                                                                rel=1e-4)  # fmt: skip
     else:  # the arm keeps the shipped CMA-ES-tuned gains (the paper tuned its arm PID the same way)
-        shipped = composed([f"scenario={scenario}", "controller=pid"]).controller.default_gains[scenario]
+        shipped = composed([f"scenario={scenario}", "controller=pid"]).controller.shipped_gains
         assert (gains.kp, gains.ki, gains.kd) == (shipped.kp, shipped.ki, shipped.kd)

@@ -178,8 +178,8 @@ def run_emulate(*overrides: str, timeout: float = 60) -> subprocess.CompletedPro
     [
         ("stimulator.emulator.person=nope", "unknown person preset 'nope'"),
         ("stimulator.emulator.person_seed=-3", "person_seed=-3 must be an integer >= 0"),
-        ("stimulator.emulator.person_seed=1.5", "person_seed=1.5 must be an integer >= 0"),
-        ("stimulator.emulator.person_seed=abc", "person_seed='abc' must be an integer >= 0"),
+        ("stimulator.emulator.person_seed=1.5", "person_seed=1.5: Value '1.5' of type 'float' could not be converted"),
+        ("stimulator.emulator.person_seed=abc", "person_seed=abc: Value 'abc' of type 'str' could not be converted"),
         ("stimulator.emulator.strength=1.5", "conflicts with strength"),
     ],
 )

@@ -1,17 +1,13 @@
 # PID baseline, gains tuned by CMA-ES (`fesrl tune controller=pid scenario=<name>`).
 # vertical/horizontal: PID on angle error (deg); horizontal splits the signed output, + biceps, - triceps.
 # cycling: PID on cadence error (RPM) times the crank-angle muscle-selection pattern (de Sousa et al. 2016).
+# The shipped gains and derivative filter of each scenario: pairings/controller_scenario/pid_<scenario>.yaml.
+defaults:
+  - base_pid
+  - _self_
 name: pid
-kind: pid                   # how it is built, checked and prepared (fesrl.runner.controllers.KINDS)
-gains: null                 # a pid_gains.yaml written by `fesrl tune`; null: the shipped default_gains below
-derivative_filter_s: null   # low-pass (s) on the measurement the derivative acts on; null: scenario default (arm 0, cycling 0.1)
-# Shipped gains: CMA-ES tuned on person=nominal with fatigue on, each by `fesrl run controller=pid scenario=<name> seed=0`
-# (the default tuning budget below, from fesrl.control.tuning.START_GAINS), rounded to 4 digits; the README gives their
-# test RMSEs. The one copy: fesrl.control.pid.shipped_gains reads these for the Python API.
-default_gains:
-  vertical: {kp: 0.009934, ki: 0.03845, kd: 0.001732}
-  horizontal: {kp: 0.006384, ki: 0.0596, kd: 0.002009}
-  cycling: {kp: 0.002992, ki: 0.04025, kd: 8.609e-06}
+gains: null                 # a pid_gains.yaml written by `fesrl tune`; null: the scenario's shipped_gains
+derivative_filter_s: 0.0    # low-pass (s) on the measurement the derivative acts on (cycling's pairing: 0.1)
 tune:
   evaluations: 150          # CMA-ES candidate evaluations (profile=paper: 300)
   episodes_per_evaluation: 4

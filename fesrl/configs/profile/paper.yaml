@@ -1,10 +1,3 @@
 # @package _global_
-# The paper's full settings: long tuning/training budgets (hours on 2 cores).
+# The paper's full settings: long tuning/training budgets (hours on 2 cores): pairings/controller_profile/*_paper.yaml.
 profile_name: paper
-controller:
-  tune:
-    evaluations: 300
-    episodes_per_evaluation: 5
-    episode_s: 90.0
-  train:
-    episodes: 200

@@ -2,15 +2,16 @@
 # from two BNO055 IMUs. The controller is prepared on the vertical arm model fitted to the person (fesrl/real_session.py).
 # Without hardware: run `fesrl emulate stimulator=rehastim1` and paste the overrides it prints, or run the same recipe
 # against a simulated person at full speed: stimulator=sim person=population person.seed=K (no devices, no ptys).
+defaults:
+  - base_real_scenario
+  - _self_
 name: real
 env:                         # the model of the person (`person`, with its two identified values: strength and
                              # threshold) used for pre-training / PID tuning; with stimulator=sim, `person` is the
                              # simulated volunteer and the model is person=nominal
   control_period_s: 0.1      # the controller acts at 10 Hz, as on the simulated arm; each action is held over
                              # whole ticks of the hardware loop (loop_period_s) (docs/sim_to_real.md)
-  episode_s: 90.0            # random pre-training episodes in simulation
-  error_scale: 2.0           # deg of tracking error that cost one reward unit
-  stimulation_change_weight: 2.0
+                             # (episode_s: the random pre-training episodes in simulation; fesrl.config_schema)
 loop_period_s: 0.02          # 50 Hz hardware loop on the monotonic clock: each tick re-sends the held intensity,
                              # checks the angle's age and the operator's stop
 sensor:

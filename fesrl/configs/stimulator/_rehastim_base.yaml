@@ -1,5 +1,8 @@
 # Settings both HASOMED RehaStim devices share (rehastim1.yaml and rehastim2.yaml include this file first and set
 # their name and device limits). Not a stimulator by itself: choose stimulator=rehastim1 or rehastim2.
+defaults:
+  - base_rehastim
+  - _self_
 name: ???                    # set by rehastim1.yaml / rehastim2.yaml
 port: /dev/ttyUSB0           # a device, a pty (see `fesrl emulate`), or socket://host:port
 channels: [1]                # device channel (1-8) of each scenario channel, ascending

@@ -1,4 +1,7 @@
-# Simulated stimulation: the safety gate's limits apply exactly as on hardware.
+# Simulated stimulation: the safety gate's limits apply exactly as on hardware: stimulator.max_intensity (normalised
+# ceiling per channel, in (0, 1], default 1) and stimulator.max_slew_per_s (largest change per s, default null: none),
+# fesrl.config_schema.StimulatorConfig.
+defaults:
+  - base_stimulator
+  - _self_
 name: sim
-max_intensity: 1.0           # normalised ceiling per channel, in (0, 1]
-max_slew_per_s: null         # largest intensity change per s, or null

@@ -1,2 +1,5 @@
-# Evaluation trajectories: null = the scenario's test trajectories; or a CSV file with columns time_s,target.
-trajectory: null
+# Evaluation trajectories: task.trajectory=null (the default) runs the scenario's test trajectories; or a CSV file
+# with columns time_s,target (fesrl.config_schema.TaskConfig).
+defaults:
+  - base_task
+  - _self_

@@ -1,0 +1,299 @@
+"""The experiment config's schema: typed dataclasses in Hydra's ConfigStore, with the range of every number.
+
+Each group's YAML files start from one of these (``defaults: [base_<kind>, _self_]``), so OmegaConf refuses a value
+of the wrong type or an unknown key while the config is composed, and ``fesrl.config.check_schema`` refuses a
+number outside the range its field declares, before anything is written. A default lives in one place: here when
+several files share it, else in the one YAML file that sets it (fields without a default here are ``MISSING`` and
+must be set there). The SAC agent's fields and defaults are ``fesrl.control.sac_gru_config.SACGRUConfig``'s own.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import typing
+from dataclasses import dataclass, field
+from typing import Any
+
+from hydra.core.config_store import ConfigStore
+from omegaconf import MISSING
+
+from fesrl.control.sac_gru_config import SACGRUConfig
+from fesrl.envs.fes_env import MAX_CONTROL_PERIOD_S
+from fesrl.envs.trajectories import MAX_TRAJECTORY_S
+
+
+@dataclass(frozen=True)
+class Range:
+    """The values a number may take: finite, ``low <= x`` (``low < x`` when ``low_open``), ``x <= high``."""
+
+    low: float | None = None
+    high: float | None = None
+    low_open: bool = False
+
+
+def number(default: Any = MISSING, *, low: float | None = None, high: float | None = None,
+           low_open: bool = False) -> Any:  # fmt: skip
+    """A numeric field with its range (checked by ``fesrl.config.check_schema``)."""
+    return field(default=default, metadata={"range": Range(low, high, low_open)})
+
+
+def positive(default: Any = MISSING, high: float | None = None) -> Any:
+    return number(default, low=0.0, low_open=True, high=high)
+
+
+def at_least(low: float, default: Any = MISSING) -> Any:
+    return number(default, low=low)
+
+
+def strict_bool(default: bool) -> Any:
+    """A switch that takes only ``true``/``false``: OmegaConf's ``bool`` also turns ``2`` or ``yes`` into true."""
+    return field(default=default, metadata={"strict_bool": True})
+
+
+def choice(default: Any, *choices: Any) -> Any:
+    return field(default=default, metadata={"choices": choices})
+
+
+# --- top level ------------------------------------------------------------------------------------------------
+
+
+@dataclass
+class ExperimentConfig:
+    """``config.yaml``: the groups and the settings of every command."""
+
+    scenario: Any = MISSING
+    controller: Any = MISSING
+    stimulator: Any = MISSING
+    person: Any = MISSING  # a person preset (configs/person), checked by fesrl.plants.person.person_from_mapping
+    task: Any = MISSING
+    profile_name: str = MISSING
+    seed: int = at_least(0, 0)
+    """One seed fixes everything: trajectories, initial states, CMA-ES, networks."""
+    progress: Any = strict_bool(True)  # noqa: RUF009 (a field() with metadata, as number() is)
+    """tqdm bars (off by themselves when stderr is not a terminal)."""
+    resume: str | None = None
+    """``train``/``run``: a previous run directory to continue from."""
+    command: str = "run"
+    """Set by the ``fesrl <command>`` entry point."""
+
+
+# --- scenario -------------------------------------------------------------------------------------------------
+
+
+@dataclass
+class EnvConfig:
+    """``scenario.env``: the episodes and the reward (``fesrl.envs.fes_env.FesEnv``)."""
+
+    control_period_s: float = positive(high=MAX_CONTROL_PERIOD_S)
+    episode_s: float = positive(90.0, high=MAX_TRAJECTORY_S)
+    """Random training episodes (the paper's 90 s)."""
+    error_scale: float = positive(2.0)
+    """Tracking error (deg or RPM) that costs one reward unit."""
+    stimulation_change_weight: float = at_least(0.0, 2.0)
+    """Reward cost on mean|a[t]-a[t-1]|; 0 is the paper's reward."""
+
+
+@dataclass
+class CyclingEnvConfig(EnvConfig):
+    crank_load_nm_s_rad: float = at_least(0.0)
+
+
+@dataclass
+class ScenarioConfig:
+    name: str = MISSING
+    env: EnvConfig = field(default_factory=EnvConfig)
+    test_trajectories: list[str] = MISSING
+
+
+@dataclass
+class CyclingScenarioConfig(ScenarioConfig):
+    env: CyclingEnvConfig = field(default_factory=CyclingEnvConfig)
+
+
+@dataclass
+class SensorConfig:
+    """``scenario.sensor`` of ``scenario=real``: the two BNO055 IMUs."""
+
+    upper_arm_port: str = MISSING
+    forearm_port: str = MISSING
+    reference_angle_deg: float = number(low=0.0, high=130.0)
+    axis: list[float] = MISSING
+    calibration_samples: int = at_least(1)
+    rate_hz: float = positive()
+    max_sample_age_s: float = positive()
+    timeout_s: float = positive()
+
+
+@dataclass
+class CalibrationConfig:
+    levels: list[float] = MISSING
+    hold_s: float = MISSING
+    rest_s: float = MISSING
+
+
+@dataclass
+class IdentificationConfig:
+    max_evaluations: int = at_least(1)
+
+
+@dataclass
+class FinetuneConfig:
+    episodes: int = at_least(0)
+    episode_s: float = positive()
+
+
+@dataclass
+class RealScenarioConfig(ScenarioConfig):
+    loop_period_s: float = positive(high=1.0)
+    sensor: SensorConfig = field(default_factory=SensorConfig)
+    calibration: CalibrationConfig = field(default_factory=CalibrationConfig)
+    identification: IdentificationConfig = field(default_factory=IdentificationConfig)
+    finetune: FinetuneConfig = field(default_factory=FinetuneConfig)
+
+
+# --- controller -----------------------------------------------------------------------------------------------
+
+
+@dataclass
+class GainsConfig:
+    kp: float = at_least(0.0)
+    ki: float = at_least(0.0)
+    kd: float = at_least(0.0)
+
+
+@dataclass
+class GainBoundsConfig:
+    low: float = number(low=-12.0, high=6.0)
+    high: float = number(low=-12.0, high=6.0)
+
+
+@dataclass
+class TuneConfig:
+    """``controller.tune``: the CMA-ES search (``fesrl.control.tuning.tune_pid``)."""
+
+    evaluations: int = at_least(1)
+    episodes_per_evaluation: int = at_least(1)
+    episode_s: float = positive()
+    sigma0: float = positive()
+    workers: int = at_least(1)
+    tv_weight: float = at_least(0.0)
+    log10_gain_bounds: GainBoundsConfig = field(default_factory=GainBoundsConfig)
+    start_gains: Any = None
+    """``{kp, ki, kd}``, each > 0 (the search is in log10-gain space), checked by ``fesrl.config.check_pid``.
+    Untyped: OmegaConf 2.3 cannot merge a command-line mapping into a typed node that is null."""
+
+
+@dataclass
+class PidControllerConfig:
+    name: str = MISSING
+    kind: str = "pid"
+    gains: str | None = None
+    derivative_filter_s: float = at_least(0.0, 0.0)
+    shipped_gains: GainsConfig = field(default_factory=GainsConfig)
+    tune: TuneConfig = field(default_factory=TuneConfig)
+
+
+@dataclass
+class TrainConfig:
+    episodes: int = at_least(1)
+    checkpoint_every: int = at_least(1)
+    person: str | None = choice(None, None, "population")
+
+
+def agent_schema() -> type:
+    """``controller.agent``: ``SACGRUConfig``'s fields and defaults (its ``seed`` is the run's), as a mutable
+    dataclass for OmegaConf (a frozen one would make the node read-only); ``SACGRUConfig`` checks the values."""
+    hints = typing.get_type_hints(SACGRUConfig)
+    fields = []
+    for f in dataclasses.fields(SACGRUConfig):
+        if f.name == "seed":
+            continue
+        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()  # type: ignore[misc]
+        hint = hints[f.name]
+        if typing.get_origin(hint) is tuple:  # OmegaConf keeps sequences as lists
+            hint, default = list[typing.get_args(hint)[0]], list(default)
+        fields.append((f.name, hint, field(default_factory=lambda d=default: d) if isinstance(default, list)
+                       else field(default=default)))  # fmt: skip
+    return dataclasses.make_dataclass("AgentConfig", fields)
+
+
+AgentConfig = agent_schema()
+
+
+@dataclass
+class SacControllerConfig:
+    name: str = MISSING
+    kind: str = "sac"
+    checkpoint: str | None = None
+    train: TrainConfig = field(default_factory=TrainConfig)
+    agent: AgentConfig = field(default_factory=AgentConfig)
+
+
+# --- stimulator, task -----------------------------------------------------------------------------------------
+
+
+@dataclass
+class StimulatorConfig:
+    """``stimulator=sim``: the safety gate's limits, as on hardware (``fesrl.stim.limits``)."""
+
+    name: str = MISSING
+    max_intensity: float = positive(1.0, high=1.0)
+    """Normalised ceiling per channel, in (0, 1]."""
+    max_slew_per_s: float | None = positive(None)
+    """Largest intensity change per s, or null."""
+
+
+@dataclass
+class EmulatorConfig:
+    """``stimulator.emulator``: the person ``fesrl emulate`` serves (``fesrl.emulate.PersonConfig`` checks it)."""
+
+    person: str | None = MISSING
+    person_seed: int = MISSING
+    strength: float = MISSING
+    threshold_ma: float = MISSING
+    saturation_ma: float = MISSING
+    fatigue_rate: float = MISSING
+    channel: int = MISSING
+    duration_s: float | None = MISSING
+
+
+@dataclass
+class RehaStimConfig(StimulatorConfig):
+    """``stimulator=rehastim1|rehastim2`` (``_rehastim_base.yaml`` sets the values; the device checks them)."""
+
+    port: str = MISSING
+    channels: list[Any] = MISSING
+    current_min_ma: list[float] = MISSING
+    current_max_ma: list[float] = MISSING
+    pulse_width_us: list[int] = MISSING
+    frequency_hz: float = positive()
+    ack_timeout_s: float = positive()
+    max_session_s: float | None = positive(None)
+    emulator: EmulatorConfig = field(default_factory=EmulatorConfig)
+
+
+@dataclass
+class TaskConfig:
+    trajectory: str | None = None
+    """Evaluation trajectory: null for the scenario's test trajectories, or a ``time_s,target`` CSV file."""
+
+
+SCHEMAS: dict[tuple[str | None, str], type] = {
+    (None, "base_config"): ExperimentConfig,
+    ("scenario", "base_scenario"): ScenarioConfig,
+    ("scenario", "base_cycling_scenario"): CyclingScenarioConfig,
+    ("scenario", "base_real_scenario"): RealScenarioConfig,
+    ("controller", "base_pid"): PidControllerConfig,
+    ("controller", "base_sac"): SacControllerConfig,
+    ("stimulator", "base_stimulator"): StimulatorConfig,
+    ("stimulator", "base_rehastim"): RehaStimConfig,
+    ("task", "base_task"): TaskConfig,
+}
+"""Where each schema is stored: ``(group, name)``. Names starting ``base_`` are schemas, not choices."""
+
+
+def register() -> None:
+    """Store every schema in Hydra's ConfigStore (idempotent)."""
+    store = ConfigStore.instance()
+    for (group, name), node in SCHEMAS.items():
+        store.store(group=group, name=name, node=node)

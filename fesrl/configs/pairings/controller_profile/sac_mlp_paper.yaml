@@ -1,0 +1,2 @@
+defaults:
+  - sac_gru_paper
