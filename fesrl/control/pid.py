@@ -22,16 +22,15 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import asdict, dataclass, replace
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from fesrl.atomic_io import write_atomic
 from fesrl.control.base import Transition
 from fesrl.control.pid_output import CyclingPattern, OutputMap, output_map_for
 from fesrl.envs.tasks import TaskSpec, arm_task, cycling_task
+from fesrl.packaged_config import packaged, scenario_control_period_s
 
 SCENARIOS = ("vertical", "horizontal", "cycling")
 PID_FILE_FORMAT = "fesrl-pid-v1"
@@ -171,17 +170,11 @@ def _task(scenario: str) -> TaskSpec:
     return cycling_task() if scenario == "cycling" else arm_task(scenario)
 
 
-def _packaged(*path: str) -> dict:
-    """A packaged config file (``fesrl/configs/...``), the same one the CLI composes."""
-    values = yaml.safe_load(resources.files("fesrl").joinpath("configs", *path).read_text())
-    return values if isinstance(values, dict) else {}
-
-
 def shipped_gains(scenario: str) -> PidGains:
     """The shipped gains of ``scenario``: ``shipped_gains`` of the packaged
     ``configs/pairings/controller_scenario/pid_<scenario>.yaml``, the one place they are written."""
     _check_scenario(scenario)
-    values = _packaged("pairings", "controller_scenario", f"pid_{scenario}.yaml")["shipped_gains"]
+    values = packaged("pairings", "controller_scenario", f"pid_{scenario}.yaml")["shipped_gains"]
     return PidGains(float(values["kp"]), float(values["ki"]), float(values["kd"]))
 
 
@@ -189,15 +182,15 @@ def shipped_derivative_filter_s(scenario: str) -> float:
     """The derivative filter (s) the CLI gives ``scenario``'s PID: its pairing file's, else
     ``controller/pid.yaml``'s."""
     _check_scenario(scenario)
-    pairing = _packaged("pairings", "controller_scenario", f"pid_{scenario}.yaml")
-    return float(pairing.get("derivative_filter_s", _packaged("controller", "pid.yaml")["derivative_filter_s"]))
+    pairing = packaged("pairings", "controller_scenario", f"pid_{scenario}.yaml")
+    return float(pairing.get("derivative_filter_s", packaged("controller", "pid.yaml")["derivative_filter_s"]))
 
 
 def default_control_period_s(scenario: str) -> float:
     """``scenario``'s control period (s): ``env.control_period_s`` of the packaged
     ``configs/scenario/<scenario>.yaml``."""
     _check_scenario(scenario)
-    return float(_packaged("scenario", f"{scenario}.yaml")["env"]["control_period_s"])
+    return scenario_control_period_s(scenario)
 
 
 class PidController:

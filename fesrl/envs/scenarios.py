@@ -9,6 +9,7 @@ from typing import Any
 from fesrl.envs.fes_env import FesEnv
 from fesrl.envs.tasks import TaskSpec, arm_task, cycling_task
 from fesrl.envs.trajectories import RandomTrajectoryConfig
+from fesrl.packaged_config import scenario_control_period_s
 from fesrl.physiology.fatigue import FATIGUE_MODELS, RienerParams
 from fesrl.physiology.recruitment import Recruitment
 from fesrl.plants.person import LimbSettings, Person, resolve_person
@@ -26,8 +27,9 @@ class ScenarioDefaults:
     """What differs between scenarios (the person's physiology lives in ``fesrl.plants.person``).
 
     Attributes:
-        control_period_s: default time between actions. Arm: 0.1 s (10 Hz): the FES activation time constant is
-            0.26 s, so the muscle's bandwidth is well under 1 Hz, and a 90 s episode is 900 steps for the GRU.
+        control_period_s: default time between actions, the CLI's (``configs/scenario/<scenario>.yaml``). Arm:
+            0.1 s (10 Hz): the FES activation time constant is 0.26 s, so the muscle's bandwidth is well under 1 Hz,
+            and a 90 s episode is 900 steps for the GRU.
             Cycling: 0.05 s (20 Hz): at 50 RPM the crank turns 15 deg per step against 70-100 deg wide
             stimulation windows (de Sousa's PID used 50 Hz; 20 Hz keeps the learner's episodes at 1800 steps).
         training_targets: range of random training targets (deg or RPM), within what the plant can reach.
@@ -44,17 +46,18 @@ ARM_OBSERVATION_BOUNDS = ((-20.0, -3000.0, 0.0), (150.0, 3000.0, 130.0))
 
 def scenario_defaults(scenario: str) -> ScenarioDefaults:
     """Defaults of ``scenario`` (``vertical``, ``horizontal`` or ``cycling``)."""
+    if scenario not in ("vertical", "horizontal", "cycling"):
+        raise ValueError(f"unknown scenario {scenario!r}; choose one of 'vertical', 'horizontal', 'cycling'")
+    period = scenario_control_period_s(scenario)  # the CLI's, from configs/scenario/<scenario>.yaml
     if scenario == "vertical":  # the relaxed arm hangs at ~6 deg; the rested arm reaches ~110 deg at full intensity
-        return ScenarioDefaults(0.1, RandomTrajectoryConfig(low=15.0, high=100.0), ARM_OBSERVATION_BOUNDS)
+        return ScenarioDefaults(period, RandomTrajectoryConfig(low=15.0, high=100.0), ARM_OBSERVATION_BOUNDS)
     if scenario == "horizontal":  # triceps reach the 0 deg limit, biceps ~114 deg
-        return ScenarioDefaults(0.1, RandomTrajectoryConfig(low=15.0, high=110.0), ARM_OBSERVATION_BOUNDS)
-    if scenario == "cycling":
-        return ScenarioDefaults(
-            control_period_s=0.05,
-            training_targets=RandomTrajectoryConfig(low=25.0, high=50.0, hold_s=(5.0, 15.0), ramp_s=(1.0, 6.0)),
-            observation_bounds=((0.0, -300.0, -20.0), (360.0, 300.0, 100.0)),
-        )
-    raise ValueError(f"unknown scenario {scenario!r}; choose one of 'vertical', 'horizontal', 'cycling'")
+        return ScenarioDefaults(period, RandomTrajectoryConfig(low=15.0, high=110.0), ARM_OBSERVATION_BOUNDS)
+    return ScenarioDefaults(
+        control_period_s=period,
+        training_targets=RandomTrajectoryConfig(low=25.0, high=50.0, hold_s=(5.0, 15.0), ramp_s=(1.0, 6.0)),
+        observation_bounds=((0.0, -300.0, -20.0), (360.0, 300.0, 100.0)),
+    )
 
 
 def simulated_scenario(scenario: str) -> str:

@@ -144,7 +144,9 @@ def variant(run_dir: Path) -> str:
 
 def run_label(controller: str, command: str, config: dict[str, Any], run_dir: Path) -> str:
     """A run's controller label (module docstring): its name, or the PID's source, and its ``variant``."""
-    label = pid_label(command, config) if controller == "pid" else sac_label(controller, command, config)
+    kind = (config.get("controller") or {}).get("kind")  # fesrl.runner.controllers.KINDS
+    tuned = kind == "pid" if kind is not None else controller == "pid"  # a run from before controller.kind
+    label = pid_label(command, config) if tuned else sac_label(controller, command, config)
     differs = variant(run_dir)
     return f"{label} [{differs}]" if differs else label
 
@@ -191,7 +193,7 @@ def read_run(run_dir: Path) -> tuple[list[Evaluation], TrainingCurve | None, flo
 
 def training_curve(record: RunRecord, run_dir: Path) -> TrainingCurve | None:
     """The RL training history of a run record as arrays; None for a PID run or a run that did not train."""
-    if record.train is None or not record.train.history or record.controller == "pid":
+    if record.train is None or not record.train.history:
         return None
     rows = record.train.history
     keys = dict.fromkeys(k for row in rows for k, v in row.items() if isinstance(v, int | float))

@@ -56,7 +56,7 @@ def tune(cfg: DictConfig, run_dir: Path, env_overrides: dict[str, Any] | None = 
                "best_rmse": result.best_rmse, "initial_rmse": result.initial_rmse, "tv_weight": result.tv_weight,
                "wall_s": result.wall_s,
                "evaluations": result.evaluations, "history": result.history}  # fmt: skip
-    record = RunRecord("tune", cfg.scenario.name, "pid", int(cfg.seed), tune=outcome)
+    record = RunRecord("tune", cfg.scenario.name, str(cfg.controller.name), int(cfg.seed), tune=outcome)
     write_record(run_dir, record)
     gains = result.gains
     fitness = "mean RMSE" if result.tv_weight == 0 else f"mean RMSE + TV penalty (tv_weight {result.tv_weight:g})"

@@ -96,7 +96,7 @@ def test_module_imports(name: str) -> None:
 LAYER_RULES = [
     ("fesrl.physiology", ("fesrl.physiology",)),
     ("fesrl.control", ("fesrl.control", "fesrl.envs", "fesrl.physiology", "fesrl.plants.base", "fesrl.stim",
-                       "fesrl.measures", "fesrl.atomic_io")),
+                       "fesrl.measures", "fesrl.atomic_io", "fesrl.packaged_config")),
     ("fesrl.eval.metrics", ("fesrl.measures",)),
     ("fesrl.eval.runs", ("fesrl.logging.run_record",)),
 ]  # fmt: skip
