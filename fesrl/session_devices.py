@@ -113,8 +113,8 @@ def hardware_plant(cfg: DictConfig, run_dir: Path, progress: SessionProgress | N
     A new calibration is recorded as finished once written. Inside, SIGINT and SIGTERM stop the stimulator first
     (``stop_on_signals``), then raise; so does a key.
     """
-    from fesrl.sensors.bno055 import ElbowImu
     from fesrl.sensors.elbow_angle import ElbowCalibration
+    from fesrl.sensors.elbow_imu import ElbowImu
     from fesrl.stim.rehastim import make_stimulator, stop_on_signals
 
     sensor = cfg.scenario.sensor

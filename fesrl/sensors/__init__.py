@@ -1,7 +1,7 @@
 """Elbow-angle sources: the Bosch BNO055 IMU pair over serial, its emulator, and a serial-free emulated source.
 
-``bno055_protocol`` (pure codecs) and ``elbow_angle`` (pure numpy) import no I/O; ``bno055`` needs pyserial.
-The names below are imported on first use, so importing a pure submodule pulls in no I/O.
+``bno055_protocol`` (pure codecs) and ``elbow_angle`` (pure numpy) import no I/O; ``bno055`` and ``elbow_imu`` need
+pyserial. The names below are imported on first use, so importing a pure submodule pulls in no I/O.
 """
 
 from __future__ import annotations
@@ -10,7 +10,8 @@ import importlib
 from typing import Any
 
 _EXPORTS = {
-    "fesrl.sensors.bno055": ("Bno055", "ElbowImu", "SensorError", "SensorLost", "SensorTimeout"),
+    "fesrl.sensors.bno055": ("Bno055", "SensorError", "SensorLost", "SensorTimeout"),
+    "fesrl.sensors.elbow_imu": ("ElbowImu",),
     "fesrl.sensors.elbow_angle": ("AngleReading", "ElbowCalibration", "calibrate", "calibrate_two_pose"),
     "fesrl.sensors.emulated": ("ArmPose", "Bno055Emulator", "EmulatedAngleSource"),
     "fesrl.sensors.emulated_servers": ("PtyBno055Server", "TcpBno055Server"),
