@@ -49,6 +49,8 @@ def test_bench_realtime_smoke(tmp_path: Path) -> None:
     result = run_script("bench_realtime.py", "--duration-s", "1", "--protocols", "rehastim1", "--out", str(out),
                         cwd=tmp_path)  # fmt: skip
     assert result.returncode == 0, result.stderr
-    row = json.loads(out.read_text())["rehastim1"]
+    row = json.loads(out.read_text())["rehastim1/held"]
     assert row["ticks"] == 50 and row["jitter_p99_ms"] >= 0 and row["busy_p50_ms"] > 0
+    assert row["collector"] == "held" and row["gc_collections"] == 0 and not row["stopped"]
+    assert row["angle_gap_max_ms"] > 0  # the reader's diagnostics reach the result
     assert "target p99" in result.stdout
