@@ -110,6 +110,11 @@ class PersonConfig:
         return f"emulated ({numbers} at {self.reference_pulse_width_us:g} us)"
 
 
+STALL_REPORT_S = 0.03
+"""The emulated person's simulation step waking this late (s) is said on stdout: its devices answered late too, so
+a client's stale angle can be traced to the emulator (``docs/realtime.md``)."""
+
+
 def recruitment_drive(output: ChannelOutput, person: PersonConfig) -> float:
     """Normalised recruitment in [0, 1] that a channel's output gives this person (pure; see the module doc)."""
     if not output.active:
@@ -260,7 +265,10 @@ class EmulatedPerson:
             if output.active != was_active:
                 was_active = output.active
                 self._event(output, time.monotonic())
-            clock.wait()
+            late_s = clock.wait()
+            if late_s >= STALL_REPORT_S and self.on_event is not None:  # the emulator's process was held up
+                self.on_event(f"emulator held up: the simulation woke {1e3 * late_s:.0f} ms late "
+                              f"(monotonic {time.monotonic():.3f} s)")  # fmt: skip
 
     def _event(self, output: ChannelOutput, now_s: float) -> None:
         if output.active:

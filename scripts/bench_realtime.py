@@ -116,7 +116,7 @@ def main() -> None:
                         help="held: the plant's (no automatic collection during an episode); default: Python's, "
                         "observed (the comparison that shows what a full collection costs the loop)")
     parser.add_argument("--out", type=Path, default=Path("bench_realtime.json"))
-    parser.add_argument("overrides", nargs="*", help="config overrides, e.g. scenario.sensor.timeout_s=0.1")
+    parser.add_argument("overrides", nargs="*", help="config overrides, e.g. scenario.sensor.timeout_s=0.05")
     args = parser.parse_args()
     results = {f"{p}/{c}": bench(p, args.duration_s, args.max_sample_age_s, args.overrides, c)
                for p in args.protocols for c in args.collector}  # fmt: skip

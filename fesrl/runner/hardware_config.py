@@ -35,6 +35,11 @@ def check_real(cfg: DictConfig) -> None:
     if whole_ticks(period, float(loop)) is None:
         raise ConfigError(f"scenario.env.control_period_s={period} must be a whole number of "
                           f"scenario.loop_period_s={loop} ticks")  # fmt: skip
+    sensor = cfg.scenario.sensor
+    if not sensor.timeout_s <= sensor.max_sample_age_s / 2:
+        raise ConfigError(f"scenario.sensor.timeout_s={sensor.timeout_s} must be at most half of "
+                          f"scenario.sensor.max_sample_age_s={sensor.max_sample_age_s}: a read that times out is "
+                          "retried, and the retry must fit before the angle is stale")  # fmt: skip
     stimulator_settings(cfg)
     for key in ("stimulator.port", "scenario.sensor.upper_arm_port", "scenario.sensor.forearm_port"):
         value = str(OmegaConf.select(cfg, key))

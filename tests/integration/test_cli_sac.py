@@ -126,7 +126,7 @@ def test_resume_says_when_nothing_is_left_and_refuses_settings_the_checkpoint_ig
     assert len(lines) == 1 and "nothing left to do: its checkpoint has 1 training episode(s)" in lines[0], lines
     for changed, message in [
         (["controller.agent.lr=0.001"], "with controller.agent.lr=0.0003, this command has controller.agent.lr=0.001"),
-        (["scenario.env.episode_s=6"], "ran with scenario.env.episode_s=4.0, this command has scenario.env.episode_s=6.0"),
+        (["scenario.env.episode_s=6"], "with scenario.env.episode_s=4.0, this command has scenario.env.episode_s=6.0"),
         (["controller.agent.hidden_sizes=[64,64]"], "controller.agent.hidden_sizes=(32, 32), this command has"),
         (["controller=sac_mlp"], "ran with controller.name=sac_gru, this command has controller.name=sac_mlp"),
         (["person.fatigue.model=3cc"], "ran with person.fatigue.model=riener, this command has person.fatigue."),

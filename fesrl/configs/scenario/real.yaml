@@ -22,7 +22,8 @@ sensor:
   calibration_samples: 50    # static samples averaged for the IMU calibration
   rate_hz: 100.0             # background IMU reading rate (the BNO055 fuses at 100 Hz)
   max_sample_age_s: 0.1      # an angle older than this at a control tick stops stimulation (s)
-  timeout_s: 0.1             # one sensor read must answer within this (s); a late one is retried
+  timeout_s: 0.03            # one sensor read must answer within this (s; a BNO055 answers in ~2 ms); a late one is
+                             # retried, so at most half of max_sample_age_s: a retry fits before the angle is stale
 calibration:                 # open-loop staircase recorded for identification (normalised intensities)
   levels: [0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.4, 0.2, 0.0]
   hold_s: 3.0
