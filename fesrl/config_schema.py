@@ -38,10 +38,12 @@ def number(default: Any = MISSING, *, low: float | None = None, high: float | No
 
 
 def positive(default: Any = MISSING, high: float | None = None) -> Any:
+    """A number > 0 (and <= ``high``)."""
     return number(default, low=0.0, low_open=True, high=high)
 
 
 def at_least(low: float, default: Any = MISSING) -> Any:
+    """A number >= ``low``."""
     return number(default, low=low)
 
 
@@ -51,6 +53,7 @@ def strict_bool(default: bool) -> Any:
 
 
 def choice(default: Any, *choices: Any) -> Any:
+    """A value that must be one of ``choices``."""
     return field(default=default, metadata={"choices": choices})
 
 
@@ -95,11 +98,15 @@ class EnvConfig:
 
 @dataclass
 class CyclingEnvConfig(EnvConfig):
+    """Cycling's ``scenario.env``: also the viscous trainer load on the crank (N m s/rad)."""
+
     crank_load_nm_s_rad: float = at_least(0.0)
 
 
 @dataclass
 class ScenarioConfig:
+    """``scenario``: a simulated scenario's name (its plant and task), episodes and test trajectories."""
+
     name: str = MISSING
     env: EnvConfig = field(default_factory=EnvConfig)
     test_trajectories: list[str] = MISSING
@@ -107,6 +114,8 @@ class ScenarioConfig:
 
 @dataclass
 class CyclingScenarioConfig(ScenarioConfig):
+    """``scenario=cycling``."""
+
     env: CyclingEnvConfig = field(default_factory=CyclingEnvConfig)
 
 
@@ -126,6 +135,8 @@ class SensorConfig:
 
 @dataclass
 class CalibrationConfig:
+    """``scenario.calibration``: the open-loop staircase recorded for identification (intensities, s)."""
+
     levels: list[float] = MISSING
     hold_s: float = MISSING
     rest_s: float = MISSING
@@ -133,17 +144,23 @@ class CalibrationConfig:
 
 @dataclass
 class IdentificationConfig:
+    """``scenario.identification``: the CMA-ES fit of the person's strength and threshold."""
+
     max_evaluations: int = at_least(1)
 
 
 @dataclass
 class FinetuneConfig:
+    """``scenario.finetune``: SAC-GRU's episodes on the person (count, s each)."""
+
     episodes: int = at_least(0)
     episode_s: float = positive()
 
 
 @dataclass
 class RealScenarioConfig(ScenarioConfig):
+    """``scenario=real``: a person through a stimulator and two IMUs (``fesrl.real_session``)."""
+
     loop_period_s: float = positive(high=1.0)
     sensor: SensorConfig = field(default_factory=SensorConfig)
     calibration: CalibrationConfig = field(default_factory=CalibrationConfig)
@@ -156,6 +173,8 @@ class RealScenarioConfig(ScenarioConfig):
 
 @dataclass
 class GainsConfig:
+    """PID gains per deg or per RPM of error (``fesrl.control.pid.PidGains``)."""
+
     kp: float = at_least(0.0)
     ki: float = at_least(0.0)
     kd: float = at_least(0.0)
@@ -163,6 +182,8 @@ class GainsConfig:
 
 @dataclass
 class GainBoundsConfig:
+    """The CMA-ES search box, in log10 of each gain."""
+
     low: float = number(low=-12.0, high=6.0)
     high: float = number(low=-12.0, high=6.0)
 
@@ -185,6 +206,8 @@ class TuneConfig:
 
 @dataclass
 class PidControllerConfig:
+    """``controller=pid`` (``kind`` picks ``fesrl.runner.controllers.KINDS["pid"]``)."""
+
     name: str = MISSING
     kind: str = "pid"
     gains: str | None = None
@@ -195,6 +218,8 @@ class PidControllerConfig:
 
 @dataclass
 class TrainConfig:
+    """``controller.train``: SAC training episodes, checkpoints, and the person each episode runs on."""
+
     episodes: int = at_least(1)
     checkpoint_every: int = at_least(1)
     person: str | None = choice(None, None, "population")
@@ -222,6 +247,8 @@ AgentConfig = agent_schema()
 
 @dataclass
 class SacControllerConfig:
+    """``controller=sac_gru|sac_mlp`` (``kind`` picks ``fesrl.runner.controllers.KINDS["sac"]``)."""
+
     name: str = MISSING
     kind: str = "sac"
     checkpoint: str | None = None
@@ -274,6 +301,8 @@ class RehaStimConfig(StimulatorConfig):
 
 @dataclass
 class TaskConfig:
+    """``task``: what the evaluation tracks."""
+
     trajectory: str | None = None
     """Evaluation trajectory: null for the scenario's test trajectories, or a ``time_s,target`` CSV file."""
 
