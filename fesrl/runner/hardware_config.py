@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Sequence
 from typing import Any
@@ -36,6 +37,10 @@ def check_real(cfg: DictConfig) -> None:
         raise ConfigError(f"scenario.env.control_period_s={period} must be a whole number of "
                           f"scenario.loop_period_s={loop} ticks")  # fmt: skip
     sensor = cfg.scenario.sensor
+    axis = [float(a) for a in sensor.axis]
+    if len(axis) != 3 or not all(math.isfinite(a) for a in axis) or not any(axis):
+        raise ConfigError(f"scenario.sensor.axis={list(sensor.axis)} must be 3 finite numbers, not all 0 (the elbow "
+                          "axis in the forearm sensor's frame)")  # fmt: skip
     if not sensor.timeout_s <= sensor.max_sample_age_s / 2:
         raise ConfigError(f"scenario.sensor.timeout_s={sensor.timeout_s} must be at most half of "
                           f"scenario.sensor.max_sample_age_s={sensor.max_sample_age_s}: a read that times out is "

@@ -171,6 +171,8 @@ def real_cases() -> list[tuple[list[str], str]]:
               ([*real, "scenario.finetune.episodes=-1"], "episodes"),
               ([*real, "scenario.sensor.max_sample_age_s=0"], "max_sample_age_s"),
               ([*real, "scenario.sensor.timeout_s=0.1"], "timeout_s=0.1 must be at most half"),
+              ([*real, "scenario.sensor.axis=[0,0,0]"], "axis=[0.0, 0.0, 0.0]"),
+              ([*real, "scenario.sensor.axis=[1,0]"], "axis=[1.0, 0.0]"),
               ([*real, "scenario.env.control_period_s=0.03"], "whole number"),
               ([*real, "scenario.loop_period_s=0"], "loop_period_s"),
               ([*real, "scenario.calibration.levels=[abc]"], "calibration")]

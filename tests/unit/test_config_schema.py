@@ -1,0 +1,88 @@
+"""The config schema (``fesrl.config_schema``): every number has a declared range, the agent's schema is
+``SACGRUConfig``'s own, and ``check_schema`` refuses what the types let through."""
+
+from __future__ import annotations
+
+import dataclasses
+import typing
+
+import pytest
+from hydra import compose, initialize_config_module
+
+from fesrl.config import ConfigError, check_schema
+from fesrl.config_schema import SCHEMAS, AgentConfig, CalibrationConfig, EmulatorConfig
+from fesrl.control.sac_gru_config import SACGRUConfig
+
+CHECKED_ELSEWHERE = {EmulatorConfig: "fesrl.emulate.PersonConfig", CalibrationConfig: "CalibrationSchedule",
+                     AgentConfig: "SACGRUConfig"}  # fmt: skip
+"""Schemas whose numbers another dataclass checks when it is built from them."""
+LISTS_CHECKED_ELSEWHERE = {"RehaStimConfig.current_min_ma", "RehaStimConfig.current_max_ma",
+                           "RehaStimConfig.pulse_width_us", "SensorConfig.axis"}  # fmt: skip
+"""Lists of numbers checked as a whole (``fesrl.runner.hardware_config``: per channel against the device; the axis)."""
+
+
+def schemas() -> list[type]:
+    """Every schema dataclass reachable from ``SCHEMAS``."""
+    seen: list[type] = []
+    todo = list(SCHEMAS.values())
+    while todo:
+        schema = todo.pop()
+        if schema in seen:
+            continue
+        seen.append(schema)
+        for hint in typing.get_type_hints(schema).values():
+            todo += [t for t in (hint, *typing.get_args(hint)) if dataclasses.is_dataclass(t)]
+    return seen
+
+
+def test_every_number_of_every_schema_declares_its_range() -> None:
+    unchecked = []
+    for schema in schemas():
+        if schema in CHECKED_ELSEWHERE:
+            continue
+        hints = typing.get_type_hints(schema)
+        for field in dataclasses.fields(schema):
+            numeric = {int, float} & {hints[field.name], *typing.get_args(hints[field.name])}
+            name = f"{schema.__name__}.{field.name}"
+            if numeric and "range" not in field.metadata and name not in LISTS_CHECKED_ELSEWHERE:
+                unchecked.append(name)
+    assert len(schemas()) >= 15 and not unchecked, unchecked
+
+
+def test_the_agent_schema_is_sacgruconfig_s_fields_and_defaults() -> None:
+    agent = {f.name: f for f in dataclasses.fields(AgentConfig)}
+    for field in dataclasses.fields(SACGRUConfig):
+        if field.name == "seed":  # the run's seed
+            assert field.name not in agent
+            continue
+        default = agent[field.name].default_factory() if agent[field.name].default is dataclasses.MISSING \
+            else agent[field.name].default  # fmt: skip
+        expected = field.default if field.default is not dataclasses.MISSING else field.default_factory()
+        assert (tuple(default) if isinstance(default, list) else default) == expected, field.name
+
+
+def composed(*overrides: str):
+    with initialize_config_module(config_module="fesrl.configs", version_base="1.3"):
+        return compose("config", list(overrides))
+
+
+@pytest.mark.parametrize(("override", "says"), [
+    ("scenario.env.control_period_s=???", "scenario.env.control_period_s must be set"),
+    ("progress=1", "progress=1 must be true or false"),  # a bool field would have taken 1 (and 2) as true
+    ("scenario.env.error_scale=inf", "scenario.env.error_scale=inf must be finite"),
+    ("controller.train.person=everyone", "controller.train.person='everyone' is not one of null, population"),
+    ("stimulator.max_slew_per_s=-1", "stimulator.max_slew_per_s=-1.0 must be > 0.0"),
+])  # fmt: skip
+def test_check_schema_refuses_what_the_types_let_through(override: str, says: str) -> None:
+    check_schema(composed())  # the defaults pass
+    with pytest.raises(ConfigError) as caught:
+        check_schema(composed(override))
+    assert str(caught.value) == says or str(caught.value).startswith(says), str(caught.value)
+
+
+def test_a_wrong_type_or_an_unknown_key_fails_while_composing() -> None:
+    from hydra.errors import ConfigCompositionException
+
+    for override in ("seed=abc", "scenario.env.episode_s=long", "controller.agent.nope=1", "scenario.agent.her=false"):
+        with pytest.raises(ConfigCompositionException):
+            composed(override)
