@@ -64,8 +64,7 @@ def missing_config_message(error: MissingConfigException) -> str:
     missing = error.missing_cfg_file or ""
     group, _, option = missing.rpartition("/")
     if group and error.options is not None:
-        choices = [name for name in error.options if not name.startswith("base_")]  # schemas, not choices
-        return f"unknown {group} option {option!r}; choose one of: {', '.join(choices)}"
+        return f"unknown {group} option {option!r}; choose one of: {', '.join(error.options)}"
     return str(error).splitlines()[0]
 
 

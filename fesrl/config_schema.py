@@ -1,10 +1,11 @@
 """The experiment config's schema: typed dataclasses in Hydra's ConfigStore, with the range of every number.
 
-Each group's YAML files start from one of these (``defaults: [base_<kind>, _self_]``), so OmegaConf refuses a value
-of the wrong type or an unknown key while the config is composed, and ``fesrl.config.check_schema`` refuses a
-number outside the range its field declares, before anything is written. A default lives in one place: here when
-several files share it, else in the one YAML file that sets it (fields without a default here are ``MISSING`` and
-must be set there). The SAC agent's fields and defaults are ``fesrl.control.sac_gru_config.SACGRUConfig``'s own.
+Each group's YAML files start from one of these (``defaults: [/schema/<group>@_here_: <kind>, _self_]``), so
+OmegaConf refuses a value of the wrong type or an unknown key while the config is composed, and
+``fesrl.config.check_schema`` refuses a number outside the range its field declares, before anything is written. A
+default lives in one place: here when several files share it, else in the one YAML file that sets it (fields without
+a default here are ``MISSING`` and must be set there). The SAC agent's fields and defaults are
+``fesrl.control.sac_gru_config.SACGRUConfig``'s own.
 """
 
 from __future__ import annotations
@@ -211,7 +212,8 @@ class PidControllerConfig:
     name: str = MISSING
     kind: str = "pid"
     gains: str | None = None
-    derivative_filter_s: float = at_least(0.0, 0.0)
+    derivative_filter_s: float | None = at_least(0.0, 0.0)
+    """Low-pass (s) before the derivative; null: the scenario's shipped one (its pairing, else 0)."""
     shipped_gains: GainsConfig = field(default_factory=GainsConfig)
     tune: TuneConfig = field(default_factory=TuneConfig)
 
@@ -243,6 +245,7 @@ def agent_schema() -> type:
 
 
 AgentConfig = agent_schema()
+AgentConfig.__module__, AgentConfig.__qualname__ = __name__, "AgentConfig"  # picklable, like the others
 
 
 @dataclass
@@ -309,16 +312,17 @@ class TaskConfig:
 
 SCHEMAS: dict[tuple[str | None, str], type] = {
     (None, "base_config"): ExperimentConfig,
-    ("scenario", "base_scenario"): ScenarioConfig,
-    ("scenario", "base_cycling_scenario"): CyclingScenarioConfig,
-    ("scenario", "base_real_scenario"): RealScenarioConfig,
-    ("controller", "base_pid"): PidControllerConfig,
-    ("controller", "base_sac"): SacControllerConfig,
-    ("stimulator", "base_stimulator"): StimulatorConfig,
-    ("stimulator", "base_rehastim"): RehaStimConfig,
-    ("task", "base_task"): TaskConfig,
+    ("schema/scenario", "base"): ScenarioConfig,
+    ("schema/scenario", "cycling"): CyclingScenarioConfig,
+    ("schema/scenario", "real"): RealScenarioConfig,
+    ("schema/controller", "pid"): PidControllerConfig,
+    ("schema/controller", "sac"): SacControllerConfig,
+    ("schema/stimulator", "sim"): StimulatorConfig,
+    ("schema/stimulator", "rehastim"): RehaStimConfig,
+    ("schema/task", "base"): TaskConfig,
 }
-"""Where each schema is stored: ``(group, name)``. Names starting ``base_`` are schemas, not choices."""
+"""Where each schema is stored: ``(group, name)``. A group's files start from theirs with
+``defaults: [/schema/<group>@_here_: <name>, _self_]``; the ``schema/*`` groups are not choices."""
 
 
 def register() -> None:

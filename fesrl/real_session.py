@@ -222,7 +222,7 @@ def real_controller(cfg: DictConfig, env: FesEnv, run_dir: Path | None = None) -
 def eval_on(cfg: DictConfig, plant: Any, run_dir: Path, trained_in: Path | None = None) -> RunRecord:
     """The test trajectories on the person; ``trained_in``: a run directory whose controller to use."""
     env = real_env(cfg, plant)
-    results = evaluate(cfg, real_controller(cfg, env, trained_in), run_dir, env)
+    results = evaluate(cfg, real_controller(cfg, env, trained_in), run_dir, env, after_episode=plant.stop)
     print(results_table(results, cfg.controller.name, "real"))
     return RunRecord("eval", "real", cfg.controller.name, int(cfg.seed), eval=results, timing=timing_of(plant))
 

@@ -53,7 +53,7 @@ class ImuAngleSource:
         return {"angle_read_max_ms": 1e3 * self.imu.longest_read_s, "angle_gap_max_ms": 1e3 * self.imu.longest_gap_s}
 
     def reset_stats(self) -> None:
-        self.imu.longest_read_s = self.imu.longest_gap_s = 0.0
+        self.imu.reset_stats()
 
     def latest(self) -> AngleSample | None:
         reading, _age = self.imu.latest()

@@ -24,6 +24,7 @@ import os
 import subprocess
 import sys
 import tempfile
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -41,6 +42,9 @@ def start_emulator(protocol: str) -> tuple[subprocess.Popen, list[str]]:
     assert process.stdout is not None
     for line in process.stdout:
         if line.startswith("overrides: "):
+            # keep reading what it says next (its events, its held-up notes), so that a full pipe never blocks it
+            threading.Thread(target=lambda: [print(f"  {text}", end="") for text in process.stdout if
+                                             "held up" in text], daemon=True).start()  # fmt: skip
             return process, line.split(" ", 1)[1].split()
     raise RuntimeError(f"fesrl emulate stimulator={protocol} did not start")
 

@@ -33,7 +33,7 @@ from pathlib import Path
 from fesrl.plants.population import HELD_OUT_SEEDS
 
 SAC_ONLY = ("controller.train.", "controller.agent.")
-PID_ONLY = ("controller.tune.", "controller.gains", "controller.derivative_filter_s")
+PID_ONLY = ("controller.tune.", "controller.gains", "controller.derivative_filter_s", "controller.shipped_gains")
 """Extra overrides of one controller's settings, passed to that controller's jobs only."""
 
 

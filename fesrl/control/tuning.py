@@ -211,7 +211,8 @@ def tune_pid(
     """Tune the PID gains of ``scenario`` with CMA-ES in ``log10`` gain space.
 
     The budget, episode length, step size and bounds have no defaults here: the CLI's are ``controller.tune`` in
-    ``fesrl/configs/controller/pid.yaml`` (``fesrl.runner.tuning.tune`` passes them), the one place they are written.
+    ``fesrl/configs/controller/pid.yaml`` (``profile=paper``'s: ``pairings/controller_profile/pid_paper.yaml``), which
+    ``fesrl.runner.tuning.tune`` passes.
 
     Args:
         scenario: ``vertical``, ``horizontal`` or ``cycling``.

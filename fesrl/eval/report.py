@@ -51,7 +51,8 @@ METRIC_ROWS: tuple[tuple[str, str, str], ...] = (
 )
 """(metrics.json key, row label, unit) of the per-trajectory table; final % max force rows follow, per channel."""
 PID_NOTE = (
-    f"`{PID_SHIPPED}`: the shipped CMA-ES-tuned gains (`configs/controller/pid.yaml`), evaluated inside each RL "
+    f"`{PID_SHIPPED}`: the shipped CMA-ES-tuned gains (`configs/pairings/controller_scenario/pid_<scenario>.yaml`), "
+    "evaluated inside each RL "
     f"`fesrl run` on the same seed and trajectories (or by `fesrl eval controller=pid`). `{PID_TUNED}`: gains tuned "
     "by CMA-ES with the run's own seed (`fesrl run controller=pid`). Tests pair runs by (scenario, trajectory, seed)."
 )

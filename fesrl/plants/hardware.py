@@ -145,7 +145,10 @@ class HardwarePlant:
         self.current_ma = np.zeros(len(self.channel_names))
         self.sample: AngleSample | None = None
         self.max_sample_age_seen_s = 0.0
-        """The oldest sample a tick has accepted since the last reset, in s (how close the loop came to a stop)."""
+        """The oldest sample a tick has found since the last reset (before any grace), in s: how close the loop came
+        to a stop."""
+        self.grace_uses = 0
+        """Ticks since the last reset that found the angle stale after a host pause and waited for a new one."""
         self._velocity_deg_s = 0.0
         self._closed = False
 
@@ -157,10 +160,11 @@ class HardwarePlant:
         self.current_ma = np.zeros(len(self.channel_names))
         self.collector.hold()  # stimulation is off: the one full collection of the episode runs now
         self.collector.pauses.reset()
-        self.angle_source.reset_stats()
         self._await_reading_after(self.clock.now())
+        self.angle_source.reset_stats()  # after the collection: its pause is not the episode's
         self.clock.start()
         self.max_sample_age_seen_s = 0.0
+        self.grace_uses = 0
         self.sample = self._fresh_sample()
         self._velocity_deg_s = 0.0
         return self._measurement()
@@ -194,11 +198,13 @@ class HardwarePlant:
         if self._closed:
             return
         self._closed = True
-        self.collector.release()
         try:
             self.stimulator.close()
         finally:
-            self.angle_source.close()
+            try:
+                self.angle_source.close()
+            finally:
+                self.collector.release()
 
     # --- safety --------------------------------------------------------------------------------------------
     def stop(self) -> None:
@@ -230,7 +236,7 @@ class HardwarePlant:
         while the collection ran, and the first tick must not find that stale sample."""
         deadline_s = time.monotonic() + timeout_s
         while time.monotonic() < deadline_s:
-            sample = self.angle_source.latest()
+            sample = self._newest()  # a reader that failed stops stimulation and raises HardwareError
             if sample is not None and sample.time_s >= time_s:
                 return
             time.sleep(0.002)
@@ -249,6 +255,9 @@ class HardwarePlant:
         sample = self._newest()
         now = self.clock.now()
         if late_s >= LATE_TICK_S and (sample is None or now - sample.time_s > self.max_sample_age_s):
+            self.grace_uses += 1
+            if sample is not None:  # the stale one counts: how close the loop came to a stop
+                self.max_sample_age_seen_s = max(self.max_sample_age_seen_s, now - sample.time_s)
             self._await_reading_after(-math.inf if sample is None else math.nextafter(sample.time_s, math.inf),
                                       timeout_s=STALL_GRACE_S)  # fmt: skip
             sample = self._newest()
@@ -293,12 +302,14 @@ class HardwarePlant:
         return self.clock.stats()
 
     def sensing_stats(self) -> dict[str, float | int]:
-        """The angle's health since the last reset: the oldest sample accepted at a tick (ms) and the sensor reads
-        that timed out and were retried (since the source started)."""
+        """The angle's health since the last reset: the oldest sample a tick found (ms, before any grace), the
+        sensor reads that timed out and were retried (since the source started), the ticks that waited out a host
+        pause, the collections that ran, and the reader's own diagnostics."""
         pauses = self.collector.pauses
         return {
             "angle_age_max_ms": 1e3 * self.max_sample_age_seen_s,
             "angle_timeouts": int(self.angle_source.timeouts),
+            "angle_grace_uses": self.grace_uses,
             "gc_collections": pauses.collections,
             "gc_pause_max_ms": 1e3 * pauses.longest_s,
             **self.angle_source.reader_stats(),

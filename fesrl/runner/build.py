@@ -63,8 +63,12 @@ def envs_across_persons(cfg: DictConfig, kwargs: dict[str, Any], scenario: str) 
 
 
 def pid_config(cfg: DictConfig) -> PidConfig:
-    """Fixed PID settings: the output range of the scenario's output map, ``controller.derivative_filter_s``."""
-    return PidConfig.for_scenario(cfg.scenario.name, derivative_filter_s=float(cfg.controller.derivative_filter_s))
+    """Fixed PID settings: the output range of the scenario's output map, ``controller.derivative_filter_s`` (null:
+    the scenario's shipped filter)."""
+    filter_s = cfg.controller.derivative_filter_s
+    if filter_s is None:
+        return PidConfig.for_scenario(cfg.scenario.name)
+    return PidConfig.for_scenario(cfg.scenario.name, derivative_filter_s=float(filter_s))
 
 
 def build_pid(cfg: DictConfig, gains: PidGains | None = None) -> PidController:

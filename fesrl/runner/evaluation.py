@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -53,25 +53,38 @@ def evaluation_trajectories(cfg: DictConfig) -> dict[str, Any]:
 
 
 def evaluate(
-    cfg: DictConfig, controller: Controller, run_dir: Path, env: FesEnv | None = None, label: str | None = None
+    cfg: DictConfig,
+    controller: Controller,
+    run_dir: Path,
+    env: FesEnv | None = None,
+    label: str | None = None,
+    after_episode: Callable[[], None] | None = None,
 ) -> dict[str, Any]:
     """Run the evaluation trajectories; returns ``{trajectory: metrics}`` and writes MCAPs and figures.
 
     ``label`` names the controller in logs and figures (default: the config's controller). The metrics are
-    ``fesrl.eval.metrics.episode_metrics``'s, with ``duration_s``, ``wall_s`` and ``unit``.
+    ``fesrl.eval.metrics.episode_metrics``'s, with ``duration_s``, ``wall_s`` and ``unit``. ``after_episode()`` runs
+    as soon as each trajectory's episode ends, before its log is read back (hardware: stop stimulating).
     """
     env = env or build_env(cfg)
     label = label or str(cfg.controller.name)
     results: dict[str, Any] = {}
     for name, trajectory in evaluation_trajectories(cfg).items():
-        results[name] = evaluate_trajectory(cfg, controller, run_dir, env, label, name, trajectory)
+        results[name] = evaluate_trajectory(cfg, controller, run_dir, env, label, name, trajectory, after_episode)
     return results
 
 
 def evaluate_trajectory(
-    cfg: DictConfig, controller: Controller, run_dir: Path, env: FesEnv, label: str, name: str, trajectory: Any
+    cfg: DictConfig,
+    controller: Controller,
+    run_dir: Path,
+    env: FesEnv,
+    label: str,
+    name: str,
+    trajectory: Any,
+    after_episode: Callable[[], None] | None = None,
 ) -> dict[str, Any]:
-    """One test trajectory: its MCAP log, metrics, figure, and a line on stdout."""
+    """One test trajectory: its MCAP log, metrics, figure, and a line on stdout (``after_episode``: ``evaluate``)."""
     groups = json.dumps(dict(zip(env.channel_names, env.plant.channel_muscles, strict=True)))
     tracked = env.plant.measurement_names[env.task.tracked_index]
     path = run_dir / "episodes" / f"eval_{name}.mcap"
@@ -82,6 +95,9 @@ def evaluate_trajectory(
         episode = logged_episode(env, controller, path, metadata, seed=int(cfg.seed), options=options)
     except ValueError as error:  # a user trajectory outside the scenario's range, for instance
         raise ConfigError(f"task.trajectory: {error}") from None
+    finally:
+        if after_episode is not None:
+            after_episode()
     force_percent = channel_fitness_percent(env, path)
     metrics = episode_metrics(
         episode.measured, episode.target, episode.stimulation, time_s=episode.time_s, dt_s=env.dt,

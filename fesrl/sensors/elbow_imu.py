@@ -6,13 +6,30 @@ from __future__ import annotations
 import math
 import threading
 import time
-from collections.abc import Sequence
-from typing import Any
+from collections.abc import Callable, Sequence
+from typing import Any, TypeVar
 
 import numpy as np
 
 from fesrl.sensors.bno055 import Bno055, SensorError, SensorTimeout
 from fesrl.sensors.elbow_angle import AngleReading, ElbowCalibration, calibrate
+
+T = TypeVar("T")
+
+
+SETUP_ATTEMPTS = 3
+"""Tries of one setup read (calibration samples, the reader's first reading) that times out: the timeout is short
+(a few control ticks) so that the control loop's reads can be retried; setup has time to try again."""
+
+
+def retrying(read: Callable[[], T], attempts: int = SETUP_ATTEMPTS) -> T:
+    """``read()``, tried again after a ``SensorTimeout`` up to ``attempts`` times in all (the last one raises)."""
+    for _ in range(attempts - 1):
+        try:
+            return read()
+        except SensorTimeout:
+            continue
+    return read()
 
 
 class ElbowImu:
@@ -39,6 +56,13 @@ class ElbowImu:
         self.longest_gap_s = 0.0
         """The longest time between two new background readings, in s (long with short reads: the reader thread
         itself was held up)."""
+        self._last_new_s = time.monotonic()
+        """When the reader last kept a new reading (or the diagnostics restarted), monotonic s."""
+
+    def reset_stats(self) -> None:
+        """Restart the reader's diagnostics (``longest_read_s``, ``longest_gap_s``), the gap counted from now."""
+        self.longest_read_s = self.longest_gap_s = 0.0
+        self._last_new_s = time.monotonic()
 
     @classmethod
     def from_ports(
@@ -49,9 +73,10 @@ class ElbowImu:
         return cls(upper, Bno055(forearm_port, name="forearm", **kwargs), calibration)
 
     def open(self) -> None:
+        """Open and configure both sensors (each tried again after a timeout: ``retrying``)."""
         try:
-            self.upper.open()
-            self.forearm.open()
+            retrying(self.upper.open)
+            retrying(self.forearm.open)
         except BaseException:
             self.close()
             raise
@@ -78,10 +103,11 @@ class ElbowImu:
             return q_upper, q_forearm, 0.5 * (start + time.monotonic())
 
     def collect_static(self, n_samples: int, interval_s: float = 0.01) -> np.ndarray:
-        """``(n_samples, 2, 4)`` orientation pairs for calibration, one every ``interval_s`` s (held still)."""
+        """``(n_samples, 2, 4)`` orientation pairs for calibration, one every ``interval_s`` s (held still); a read
+        that times out is retried (``SETUP_ATTEMPTS``)."""
         samples = np.empty((n_samples, 2, 4))
         for i in range(n_samples):
-            samples[i, 0], samples[i, 1], _ = self.read_quaternions()
+            samples[i, 0], samples[i, 1], _ = retrying(self.read_quaternions)
             time.sleep(interval_s)
         return samples
 
@@ -114,7 +140,7 @@ class ElbowImu:
             return
         if rate_hz <= 0:
             raise ValueError(f"rate_hz must be > 0, got {rate_hz}")
-        first = self.read()  # fail here, in the caller's thread, if the setup is wrong
+        first = retrying(self.read)  # fail here, in the caller's thread, if the setup is wrong
         self._stop.clear()
         with self._lock:
             self._latest, self._error = first, None
@@ -122,7 +148,7 @@ class ElbowImu:
         self._thread.start()
 
     def _run(self, period_s: float) -> None:
-        next_s = last_s = time.monotonic()
+        next_s = self._last_new_s = time.monotonic()
         while not self._stop.is_set():
             started_s = time.monotonic()
             try:
@@ -140,7 +166,8 @@ class ElbowImu:
                 self._latest = reading
             now_s = time.monotonic()
             self.longest_read_s = max(self.longest_read_s, now_s - started_s)
-            self.longest_gap_s, last_s = max(self.longest_gap_s, now_s - last_s), now_s
+            self.longest_gap_s = max(self.longest_gap_s, now_s - self._last_new_s)
+            self._last_new_s = now_s
             next_s = max(next_s + period_s, time.monotonic())
             self._stop.wait(next_s - time.monotonic())
 

@@ -86,3 +86,27 @@ def test_a_wrong_type_or_an_unknown_key_fails_while_composing() -> None:
     for override in ("seed=abc", "scenario.env.episode_s=long", "controller.agent.nope=1", "scenario.agent.her=false"):
         with pytest.raises(ConfigCompositionException):
             composed(override)
+
+
+@pytest.mark.parametrize(("overrides", "expected"), [
+    ([], {"controller.agent.updates_per_episode": 300, "controller.agent.her": True, "controller.train.episodes": 40}),
+    (["scenario=cycling"], {"controller.agent.her": False, "controller.agent.observation_input": True,
+                            "controller.agent.error_input": True, "controller.agent.gru_episodes_per_epoch": 16}),
+    (["scenario=cycling", "controller=sac_mlp"], {"controller.agent.her": False, "controller.agent.use_gru": False}),
+    (["scenario=cycling", "profile=paper_exact"], {"controller.agent.her": True, "controller.agent.error_input": False,
+                                                   "scenario.env.stimulation_change_weight": 0.0}),
+    (["profile=paper"], {"controller.train.episodes": 200}),
+    (["profile=paper", "controller=pid"], {"controller.tune.evaluations": 300,
+                                           "controller.tune.episodes_per_evaluation": 5}),
+    (["controller=pid", "scenario=cycling"], {"controller.shipped_gains.kp": 0.002992,
+                                              "controller.derivative_filter_s": 0.1}),
+    (["controller=pid", "scenario=cycling", "profile=paper_exact"], {"controller.shipped_gains.kp": 0.10472}),
+    (["controller=pid", "scenario=real"], {"controller.shipped_gains.kp": 0.009934,
+                                           "controller.derivative_filter_s": 0.0}),
+    (["scenario=cycling", "controller.agent.her=true"], {"controller.agent.her": True}),  # the command line wins
+])  # fmt: skip
+def test_the_cli_defaults_each_pairing_gives(overrides: list[str], expected: dict) -> None:
+    from omegaconf import OmegaConf
+
+    cfg = composed(*overrides)
+    assert {key: OmegaConf.select(cfg, key) for key in expected} == expected

@@ -60,12 +60,16 @@ class Angles:
 
     def __init__(self, clock: Clock) -> None:
         self.clock = clock
+        self.failing = False
+        """``latest`` raises as a reader that stopped on an error does."""
         self.frozen: AngleSample | None = None
         self.frozen_reads = -1
         """How many more reads return ``frozen`` (-1: all of them)."""
         self.timeouts = 0
 
     def latest(self) -> AngleSample | None:
+        if self.failing:
+            raise OSError("background reader stopped: port lost\nsecond line")
         if self.frozen is not None and self.frozen_reads != 0:
             self.frozen_reads -= 1 if self.frozen_reads > 0 else 0
             return self.frozen
@@ -266,6 +270,35 @@ def test_after_a_host_stall_a_dead_sensor_still_stops_stimulation():
     with pytest.raises(StaleSensorError, match=r"woke 95 ms late"):
         plant.apply(np.array([0.3]), 0.02)
     assert not stim.is_stimulating and plant.current_ma == pytest.approx([0.0])
+
+
+def test_a_reader_that_fails_during_the_grace_stops_stimulation_first():
+    plant, stim, angles, clock = make_plant()
+    plant.reset(np.random.default_rng(0), randomize=False)
+    plant.apply(np.array([0.3]), 0.02)
+    angles.frozen, angles.frozen_reads = AngleSample(50.0, clock.t, {}), 1
+    calls = 0
+    stale_then_failing = angles.latest
+
+    def latest() -> AngleSample | None:
+        nonlocal calls
+        calls += 1
+        angles.failing = calls > 1  # the stale sample first, then the reader has died
+        return stale_then_failing()
+
+    angles.latest = latest  # type: ignore[method-assign]
+    clock.stall_s = 0.095
+    with pytest.raises(HardwareError, match="port lost") as info:
+        plant.apply(np.array([0.3]), 0.02)
+    assert "\n" not in str(info.value) and not stim.is_stimulating and plant.current_ma == pytest.approx([0.0])
+
+
+def test_a_dead_reader_at_reset_is_a_one_line_hardware_error():
+    plant, stim, angles, _ = make_plant()
+    angles.failing = True
+    with pytest.raises(HardwareError, match=r"angle sensor: background reader stopped: port lost$"):
+        plant.reset(np.random.default_rng(0), randomize=False)
+    assert not stim.is_stimulating
 
 
 def test_without_a_late_tick_a_stale_angle_stops_at_once():

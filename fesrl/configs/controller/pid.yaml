@@ -3,7 +3,7 @@
 # cycling: PID on cadence error (RPM) times the crank-angle muscle-selection pattern (de Sousa et al. 2016).
 # The shipped gains and derivative filter of each scenario: pairings/controller_scenario/pid_<scenario>.yaml.
 defaults:
-  - base_pid
+  - /schema/controller@_here_: pid
   - _self_
 name: pid
 gains: null                 # a pid_gains.yaml written by `fesrl tune`; null: the scenario's shipped_gains

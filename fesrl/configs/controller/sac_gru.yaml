@@ -2,7 +2,7 @@
 # controller.agent.<name>: fesrl.control.sac_gru_config.SACGRUConfig's fields, with its defaults (the paper's agent);
 # a scenario's own values: pairings/controller_scenario/sac_gru_<scenario>.yaml (cycling).
 defaults:
-  - base_sac
+  - /schema/controller@_here_: sac
   - _self_
 name: sac_gru
 checkpoint: null            # eval: a checkpoint written by `fesrl train` (checkpoints/latest.pt)

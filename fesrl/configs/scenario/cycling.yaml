@@ -2,7 +2,7 @@
 # scenario.env's other settings and their defaults: fesrl.config_schema.EnvConfig; the SAC settings cycling needs:
 # pairings/controller_scenario/sac_gru_cycling.yaml.
 defaults:
-  - base_cycling_scenario
+  - /schema/scenario@_here_: cycling
   - _self_
 name: cycling
 env:

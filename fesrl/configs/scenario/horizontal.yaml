@@ -1,7 +1,7 @@
 # Elbow in the horizontal plane, gravity compensated; 2 channels: biceps group, triceps group.
 # scenario.env's other settings and their defaults: fesrl.config_schema.EnvConfig.
 defaults:
-  - base_scenario
+  - /schema/scenario@_here_: base
   - _self_
 name: horizontal
 env:

@@ -3,7 +3,7 @@
 # Without hardware: run `fesrl emulate stimulator=rehastim1` and paste the overrides it prints, or run the same recipe
 # against a simulated person at full speed: stimulator=sim person=population person.seed=K (no devices, no ptys).
 defaults:
-  - base_real_scenario
+  - /schema/scenario@_here_: real
   - _self_
 name: real
 env:                         # the model of the person (`person`, with its two identified values: strength and

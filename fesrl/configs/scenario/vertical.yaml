@@ -1,7 +1,7 @@
 # Elbow in the sagittal plane, gravity on; 1 channel on the biceps group (BIClong, BICshort, BRA).
 # scenario.env's other settings and their defaults: fesrl.config_schema.EnvConfig.
 defaults:
-  - base_scenario
+  - /schema/scenario@_here_: base
   - _self_
 name: vertical
 env:

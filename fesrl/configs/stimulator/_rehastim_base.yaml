@@ -1,7 +1,7 @@
 # Settings both HASOMED RehaStim devices share (rehastim1.yaml and rehastim2.yaml include this file first and set
 # their name and device limits). Not a stimulator by itself: choose stimulator=rehastim1 or rehastim2.
 defaults:
-  - base_rehastim
+  - /schema/stimulator@_here_: rehastim
   - _self_
 name: ???                    # set by rehastim1.yaml / rehastim2.yaml
 port: /dev/ttyUSB0           # a device, a pty (see `fesrl emulate`), or socket://host:port

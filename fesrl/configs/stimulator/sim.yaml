@@ -2,6 +2,6 @@
 # ceiling per channel, in (0, 1], default 1) and stimulator.max_slew_per_s (largest change per s, default null: none),
 # fesrl.config_schema.StimulatorConfig.
 defaults:
-  - base_stimulator
+  - /schema/stimulator@_here_: sim
   - _self_
 name: sim
