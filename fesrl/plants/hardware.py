@@ -32,8 +32,12 @@ VELOCITY_FILTER_S = 0.05
 LATE_TICK_S = 0.01
 """A loop tick that wakes at least this late (s) was held up with the whole host, the IMU reader thread included."""
 STALL_GRACE_S = 0.02
-"""After such a tick, the reader gets this long (s: two reads at the default 100 Hz) to deliver a new angle before
-the staleness check runs: the check then judges the sensor, not the host's pause (``docs/realtime.md``)."""
+"""After such a tick, the reader gets this long (s: two reads at the default 100 Hz), plus as long as the tick was
+late (``MAX_STALL_GRACE_S`` at most: the sensor link's far end may have been paused as long), to deliver a new angle
+before the staleness check runs: the check then judges the sensor, not the host's pause (``docs/realtime.md``)."""
+MAX_STALL_GRACE_S = 0.2
+"""The most a host pause extends the grace (s): a dead sensor stops stimulation at most this + ``STALL_GRACE_S`` after
+a paused tick."""
 
 
 class HardwareError(RuntimeError):
@@ -250,7 +254,7 @@ class HardwarePlant:
 
     def _fresh_sample(self, late_s: float = 0.0) -> AngleSample:
         """The newest angle sample, checked; ``late_s``: how late this tick woke (s). After a tick at least
-        ``LATE_TICK_S`` late, a stale sample gets ``STALL_GRACE_S`` to be replaced before the check; the lateness is
+        ``LATE_TICK_S`` late, a stale sample gets ``grace_s(late_s)`` to be replaced before the check; the lateness is
         named in a stale stop, so that a stalled host can be told from a starved sensor."""
         sample = self._newest()
         now = self.clock.now()
@@ -259,7 +263,7 @@ class HardwarePlant:
             if sample is not None:  # the stale one counts: how close the loop came to a stop
                 self.max_sample_age_seen_s = max(self.max_sample_age_seen_s, now - sample.time_s)
             self._await_reading_after(-math.inf if sample is None else math.nextafter(sample.time_s, math.inf),
-                                      timeout_s=STALL_GRACE_S)  # fmt: skip
+                                      timeout_s=grace_s(late_s))  # fmt: skip
             sample = self._newest()
             now = self.clock.now()
         if sample is None or now - sample.time_s > self.max_sample_age_s:
@@ -314,6 +318,12 @@ class HardwarePlant:
             "gc_pause_max_ms": 1e3 * pauses.longest_s,
             **self.angle_source.reader_stats(),
         }
+
+
+def grace_s(late_s: float) -> float:
+    """How long (s) a tick that woke ``late_s`` late waits for a new angle: ``STALL_GRACE_S`` + the lateness, at most
+    ``MAX_STALL_GRACE_S`` of it."""
+    return STALL_GRACE_S + min(max(late_s, 0.0), MAX_STALL_GRACE_S)
 
 
 def reader_summary(source: AngleSource) -> str:

@@ -10,7 +10,14 @@ import weakref
 import numpy as np
 import pytest
 
-from fesrl.plants.hardware import AngleSample, HardwareError, HardwarePlant, OperatorStop, StaleSensorError
+from fesrl.plants.hardware import (
+    AngleSample,
+    HardwareError,
+    HardwarePlant,
+    OperatorStop,
+    StaleSensorError,
+    grace_s,
+)
 from fesrl.plants.realtime import FixedRateClock
 
 
@@ -259,6 +266,23 @@ def test_after_a_host_stall_the_reader_gets_a_grace_to_deliver_a_new_angle():
     m = plant.apply(np.array([0.3]), 0.02)
     assert stim.is_stimulating and m.values[0] < 40.0  # the fresh reading (30 deg + 10 deg/s), not the frozen 50
     assert plant.timing().max_ms >= 90.0  # the tick did wake that late
+
+
+def test_the_grace_grows_with_the_host_pause_up_to_a_bound():
+    assert grace_s(0.0) == pytest.approx(0.02) and grace_s(0.15) == pytest.approx(0.17)
+    assert grace_s(5.0) == pytest.approx(0.22)  # a dead sensor still stops within 0.22 s of a paused tick
+
+
+def test_after_a_long_host_pause_the_reader_gets_as_long_to_catch_up():
+    """The far end of the sensor link (here: the emulator's process) was paused too and answers late; 30 ms of
+    polling the stale angle is more than the fixed 20 ms, less than 20 ms + the 150 ms pause."""
+    plant, stim, angles, clock = make_plant()
+    plant.reset(np.random.default_rng(0), randomize=False)
+    plant.apply(np.array([0.3]), 0.02)
+    angles.frozen, angles.frozen_reads = AngleSample(50.0, clock.t, {}), 16  # each poll of the wait is 2 ms
+    clock.stall_s = 0.15
+    plant.apply(np.array([0.3]), 0.02)
+    assert stim.is_stimulating and plant.sensing_stats()["angle_grace_uses"] == 1
 
 
 def test_after_a_host_stall_a_dead_sensor_still_stops_stimulation():
