@@ -51,7 +51,7 @@ class CollectorHold:
     """Holds the collector off for the length of a hardware episode.
 
     ``hold()`` collects once (the caller has stopped stimulation), freezes the survivors so that no later collection
-    scans them, and turns automatic collection off; it returns how long that took, in s. ``release()`` puts
+    scans them, and turns automatic collection off. ``release()`` puts
     everything back as it was (automatic collection on again if it was on). Both are idempotent. Collections that
     still run during a hold (an explicit ``gc.collect()``) are counted in ``pauses``.
     """
@@ -61,22 +61,16 @@ class CollectorHold:
         self._held = False
         self._was_enabled = True
 
-    @property
-    def held(self) -> bool:
-        return self._held
-
-    def hold(self) -> float:
+    def hold(self) -> None:
         if self._held:
             gc.unfreeze()  # a new episode without a release between: collect what the last one left too
         else:
             self._was_enabled = gc.isenabled()
-        start = time.perf_counter()
         gc.collect()
         gc.freeze()
         gc.disable()
         self._held = True
         self.pauses.install()
-        return time.perf_counter() - start
 
     def release(self) -> None:
         if not self._held:
