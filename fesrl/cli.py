@@ -246,11 +246,11 @@ def start(command: str, rest: list[str]) -> None:
 
 
 def sweep_jobs(overrides: list[str]) -> list[list[str]]:
-    """The overrides of each job of a ``-m`` sweep (``fesrl.eval.runs.expand_sweep``); a sweep Hydra's parser
+    """The overrides of each job of a ``-m`` sweep (``fesrl.eval.run_collection.expand_sweep``); a sweep Hydra's parser
     rejects is one line and exit 2; a range or interval sweep is left to Hydra unchecked (no jobs)."""
     from hydra.errors import OverrideParseException
 
-    from fesrl.eval.runs import expand_sweep
+    from fesrl.eval.run_collection import expand_sweep
 
     try:
         return expand_sweep(overrides)
@@ -312,8 +312,8 @@ def emulate(args: list[str]) -> None:
 
     from hydra import compose, initialize_config_module
 
-    from fesrl.emulate import DEFAULT_CALIBRATION, PROTOCOLS, PersonConfig, serve
-    from fesrl.stim.current import CurrentCalibration
+    from fesrl.emulator.command import DEFAULT_CURRENT_RANGE, PROTOCOLS, PersonConfig, serve
+    from fesrl.stim.current import CurrentRange
 
     overrides, flags = split_arguments(args)
     if any(flag in ("-h", "--help") for flag in flags):
@@ -336,25 +336,25 @@ def emulate(args: list[str]) -> None:
         person = PersonConfig(**settings)
     except (TypeError, ValueError) as error:
         fail(f"stimulator.emulator: {error}")
-    stim, calibration = cfg.stimulator, DEFAULT_CALIBRATION
+    stim, current_range = cfg.stimulator, DEFAULT_CURRENT_RANGE
     if person.person is not None:
         channels = list(stim.channels)
         if person.channel not in channels:
             fail(f"stimulator.emulator.channel={person.channel} is not one of stimulator.channels {channels}")
         i = channels.index(person.channel)
         try:
-            calibration = CurrentCalibration(float(stim.current_min_ma[i]), float(stim.current_max_ma[i]),
+            current_range = CurrentRange(float(stim.current_min_ma[i]), float(stim.current_max_ma[i]),
                                              stim.pulse_width_us[i])  # fmt: skip
-            if not calibration.pulse_width_us > 0:
-                raise ValueError(f"pulse_width_us must be > 0, got {calibration.pulse_width_us}")
+            if not current_range.pulse_width_us > 0:
+                raise ValueError(f"pulse_width_us must be > 0, got {current_range.pulse_width_us}")
         except (IndexError, TypeError, ValueError) as error:
-            fail(f"stimulator: channel {person.channel}'s calibration: {error}")
+            fail(f"stimulator: channel {person.channel}'s current range: {error}")
 
     def terminate(signum: int, frame: object) -> None:
         raise KeyboardInterrupt  # serve() closes the ptys and says so
 
     signal.signal(signal.SIGTERM, terminate)
-    serve(str(cfg.stimulator.name), person, None if duration_s is None else float(duration_s), calibration)
+    serve(str(cfg.stimulator.name), person, None if duration_s is None else float(duration_s), current_range)
 
 
 def split_arguments(args: list[str]) -> tuple[list[str], list[str]]:

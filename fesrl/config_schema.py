@@ -128,15 +128,15 @@ class SensorConfig:
     forearm_port: str = MISSING
     reference_angle_deg: float = number(low=0.0, high=130.0)
     axis: list[float] = MISSING
-    calibration_samples: int = at_least(1)
+    alignment_samples: int = at_least(1)
     rate_hz: float = positive()
     max_sample_age_s: float = positive()
     timeout_s: float = positive()
 
 
 @dataclass
-class CalibrationConfig:
-    """``scenario.calibration``: the open-loop staircase recorded for identification (intensities, s)."""
+class StaircaseConfig:
+    """``scenario.staircase``: the open-loop staircase recorded for identification (intensities, s)."""
 
     levels: list[float] = MISSING
     hold_s: float = MISSING
@@ -164,7 +164,7 @@ class RealScenarioConfig(ScenarioConfig):
 
     loop_period_s: float = positive(high=1.0)
     sensor: SensorConfig = field(default_factory=SensorConfig)
-    calibration: CalibrationConfig = field(default_factory=CalibrationConfig)
+    staircase: StaircaseConfig = field(default_factory=StaircaseConfig)
     identification: IdentificationConfig = field(default_factory=IdentificationConfig)
     finetune: FinetuneConfig = field(default_factory=FinetuneConfig)
 
@@ -191,7 +191,7 @@ class GainBoundsConfig:
 
 @dataclass
 class TuneConfig:
-    """``controller.tune``: the CMA-ES search (``fesrl.control.tuning.tune_pid``)."""
+    """``controller.tune``: the CMA-ES search (``fesrl.control.pid_tuning.tune_pid``)."""
 
     evaluations: int = at_least(1)
     episodes_per_evaluation: int = at_least(1)
@@ -275,7 +275,8 @@ class StimulatorConfig:
 
 @dataclass
 class EmulatorConfig:
-    """``stimulator.emulator``: the person ``fesrl emulate`` serves (``fesrl.emulate.PersonConfig`` checks it)."""
+    """``stimulator.emulator``: the person ``fesrl emulate`` serves (checked by
+    ``fesrl.emulator.command.PersonConfig``)."""
 
     person: str | None = MISSING
     person_seed: int = MISSING

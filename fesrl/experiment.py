@@ -21,7 +21,7 @@ from fesrl.runner.build import build_env
 from fesrl.runner.checks import check
 from fesrl.runner.controllers import controller_kind
 from fesrl.runner.evaluation import compare_figures, evaluate, results_table
-from fesrl.runner.tuning import tune
+from fesrl.runner.tune_run import tune
 
 
 def command_eval(cfg: DictConfig, run_dir: Path) -> RunRecord:

@@ -2,10 +2,10 @@
 
 ``fesrl train scenario=real`` runs the paper's sim-to-real recipe:
 
-1. IMU calibration: the arm held still at a known angle (``scenario.sensor.reference_angle_deg``, a goniometer
-   reading), ``ElbowCalibration`` written to ``imu_calibration.json``.
-2. Calibration session: an open-loop staircase of intensities (``scenario.calibration``) logged to
-   ``episodes/calibration.mcap``.
+1. IMU alignment: the arm held still at a known angle (``scenario.sensor.reference_angle_deg``, a goniometer
+   reading), ``ElbowAlignment`` written to ``imu_alignment.json``.
+2. Staircase: an open-loop staircase of intensities (``scenario.staircase``) logged to
+   ``episodes/staircase.mcap``.
 3. Identification: the vertical arm model's strength and recruitment threshold fitted to it by CMA-ES
    (``identification.json``).
 4. The controller prepared on the fitted model: SAC-GRU pre-trained for ``controller.train.episodes`` episodes
@@ -44,9 +44,9 @@ from fesrl.runner.build import env_kwargs, envs_across_persons, load_sac, new_sa
 from fesrl.runner.controllers import controller_kind
 from fesrl.runner.episodes import logged_episode, run_metadata
 from fesrl.runner.evaluation import evaluate, results_table
-from fesrl.runner.hardware_config import calibration_schedule
+from fesrl.runner.hardware_config import staircase_schedule
 from fesrl.runner.training import train_loop
-from fesrl.runner.tuning import tune
+from fesrl.runner.tune_run import tune
 from fesrl.session_devices import MODEL_PERSON, MODEL_SCENARIO, SimulatedPerson, session_plant, timing_of
 from fesrl.session_progress import SessionProgress, read_progress, record_progress
 from fesrl.stim.limits import StimulationLimits
@@ -80,7 +80,7 @@ def model_env_kwargs(cfg: DictConfig, fit: ArmFit | None = None) -> dict[str, An
 
 
 # --- the session -------------------------------------------------------------------------------------------------
-def calibrate_and_identify(
+def record_staircase_and_identify(
     cfg: DictConfig, env: FesEnv, run_dir: Path, progress: SessionProgress | None = None
 ) -> ArmFit:
     """Record the open-loop staircase on the person, then fit the model to it (``identification.json``); a resumed
@@ -94,13 +94,13 @@ def calibrate_and_identify(
         print(f"identification: reused from {run_dir / 'identification.json'}")
         return ArmFit(**{**fields, "evaluations": int(fields["evaluations"])})
 
-    schedule = calibration_schedule(cfg).intensities(env.dt)
+    schedule = staircase_schedule(cfg).intensities(env.dt)
     duration = len(schedule) * env.dt
     hold_target = float(cfg.scenario.sensor.reference_angle_deg)
     trajectory = np.array([[0.0, hold_target], [duration, hold_target]])
-    path = run_dir / "episodes" / "calibration.mcap"
-    print(f"calibration: open-loop staircase of {duration:.0f} s on the person")
-    logged_episode(env, ScheduleController(schedule), path, run_metadata(cfg, "open_loop", phase="calibration"),
+    path = run_dir / "episodes" / "staircase.mcap"
+    print(f"staircase: open-loop of {duration:.0f} s on the person")
+    logged_episode(env, ScheduleController(schedule), path, run_metadata(cfg, "open_loop", phase="staircase"),
                    seed=int(cfg.seed), options={"trajectory": trajectory})  # fmt: skip
     env.plant.stop()
     recorded = read_episode(path)
@@ -194,7 +194,7 @@ def train_on(cfg: DictConfig, plant: Any, run_dir: Path, progress: SessionProgre
     """Calibrate, identify, prepare the controller on the fitted model, fine-tune SAC-GRU on the person; the
     stages ``progress`` has finished are not run again."""
     env = real_env(cfg, plant, episode_s=float(cfg.scenario.finetune.episode_s))
-    fit = calibrate_and_identify(cfg, env, run_dir, progress)
+    fit = record_staircase_and_identify(cfg, env, run_dir, progress)
     plant.stop()
     if controller_kind(cfg).learns:
         metrics = pretrain_and_finetune(cfg, fit, env, run_dir)
@@ -236,7 +236,8 @@ def command_eval_real(cfg: DictConfig, run_dir: Path) -> RunRecord:
 
 
 def command_run_real(cfg: DictConfig, run_dir: Path) -> RunRecord:
-    """One session with the person: train (calibrate, identify, prepare, fine-tune), then evaluate."""
+    """One session with the person: train (align the IMUs, record the staircase, identify, prepare, fine-tune),
+    then evaluate."""
     started = time.perf_counter()
     progress = session_progress(cfg, run_dir)
     with session_plant(cfg, run_dir, progress) as plant:

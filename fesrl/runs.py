@@ -1,7 +1,7 @@
 """Results as data: ``fesrl.runs.load(path)`` reads a run's or a sweep's metrics and training curves.
 
-The same loader ``fesrl report`` uses (``fesrl.eval.runs.collect``), returned as plain Python and numpy, and as
-pandas DataFrames when pandas is installed (it is optional)::
+The same loader ``fesrl report`` uses (``fesrl.eval.run_collection.collect``), returned as plain Python and numpy,
+and as pandas DataFrames when pandas is installed (it is optional)::
 
     import fesrl.runs
     results = fesrl.runs.load("outputs/comparison")        # a run, a sweep, or a folder above them
@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from fesrl.eval.runs import PID_SHIPPED, PID_TUNED, Collection, Evaluation, Sweep, TrainingCurve, collect
+from fesrl.eval.run_collection import PID_SHIPPED, PID_TUNED, Collection, Evaluation, Sweep, TrainingCurve, collect
 
 __all__ = ["PID_SHIPPED", "PID_TUNED", "Evaluation", "Results", "Sweep", "TrainingCurve", "load"]
 
@@ -50,7 +50,7 @@ def _overrides(run_dir: Path) -> str:
 
 @dataclass
 class Results(Collection):
-    """Everything found under the loaded paths (see ``fesrl.eval.runs.Collection`` for the fields).
+    """Everything found under the loaded paths (see ``fesrl.eval.run_collection.Collection`` for the fields).
 
     ``evaluations``: one ``Evaluation`` per (scenario, trajectory, controller, seed), metrics as in ``metrics.json``;
     ``curves``/``unevaluated``: training curves of evaluated and of train-only runs; ``sweeps``, ``skipped``

@@ -1,6 +1,6 @@
 """The person of a ``scenario=real`` session (``fesrl.real_session``): the devices, or a simulated volunteer.
 
-``hardware_plant`` opens the RehaStim and the two BNO055 IMUs, calibrates the IMUs and yields a ``HardwarePlant``,
+``hardware_plant`` opens the RehaStim and the two BNO055 IMUs, aligns the IMUs and yields a ``HardwarePlant``,
 stopping everything after; ``q`` or Enter on the terminal (``operator_keys``), SIGINT and SIGTERM stop stimulation.
 ``stimulator=sim`` gives a ``SimulatedPerson`` instead (``session_plant`` picks), at full simulation speed.
 """
@@ -22,6 +22,7 @@ from typing import Any
 from omegaconf import DictConfig, OmegaConf
 
 from fesrl.envs.scenarios import REAL_MODEL_SCENARIO
+from fesrl.logging.run_record import write_json_atomic
 from fesrl.plants.arm import ArmPlant
 from fesrl.plants.hardware import AngleSample, HardwareError, HardwarePlant, first_line
 from fesrl.runner.hardware_config import stimulator_settings
@@ -107,13 +108,13 @@ def _device_error_types() -> tuple[type[BaseException], ...]:
 
 @contextlib.contextmanager
 def hardware_plant(cfg: DictConfig, run_dir: Path, progress: SessionProgress | None = None) -> Iterator[HardwarePlant]:
-    """Open the stimulator and the IMUs, calibrate the IMUs, and yield the plant; everything is stopped after.
+    """Open the stimulator and the IMUs, align the IMUs, and yield the plant; everything is stopped after.
 
-    ``progress``: what a resumed session had finished; with its IMU calibration, ``imu_calibration.json`` is reused.
-    A new calibration is recorded as finished once written. Inside, SIGINT and SIGTERM stop the stimulator first
+    ``progress``: what a resumed session had finished; with its IMU alignment, ``imu_alignment.json`` is reused.
+    A new alignment is recorded as finished once written. Inside, SIGINT and SIGTERM stop the stimulator first
     (``stop_on_signals``), then raise; so does a key.
     """
-    from fesrl.sensors.elbow_angle import ElbowCalibration
+    from fesrl.sensors.elbow_angle import ElbowAlignment
     from fesrl.sensors.elbow_imu import ElbowImu
     from fesrl.stim.rehastim import make_stimulator, stop_on_signals
 
@@ -130,17 +131,17 @@ def hardware_plant(cfg: DictConfig, run_dir: Path, progress: SessionProgress | N
         with stop_on_signals(stimulator), operator_keys(stop_event):
             try:
                 imu.open()
-                saved = run_dir / "imu_calibration.json"
-                if progress is not None and progress.imu_calibration:
-                    imu.calibration = ElbowCalibration.from_dict(json.loads(saved.read_text()))
-                    print(f"IMU calibration: reused from {saved} (start a new session if the IMUs were moved)")
+                saved = run_dir / "imu_alignment.json"
+                if progress is not None and progress.imu_alignment:
+                    imu.alignment = ElbowAlignment.from_dict(json.loads(saved.read_text()))
+                    print(f"IMU alignment: reused from {saved} (start a new session if the IMUs were moved)")
                 else:
-                    calibration = imu.calibrate(
-                        float(sensor.reference_angle_deg), n_samples=int(sensor.calibration_samples),
+                    alignment = imu.align(
+                        float(sensor.reference_angle_deg), n_samples=int(sensor.alignment_samples),
                         axis=tuple(float(a) for a in sensor.axis),
                     )  # fmt: skip
-                    saved.write_text(json.dumps(calibration.to_dict(), indent=2) + "\n")
-                    record_progress(run_dir, imu_calibration=True)
+                    saved.write_text(json.dumps(alignment.to_dict(), indent=2) + "\n")
+                    record_progress(run_dir, imu_alignment=True)
                 imu.start(float(sensor.rate_hz))
             except errors as error:
                 raise HardwareError(f"IMU: {first_line(error)}") from error
@@ -174,6 +175,20 @@ class SimulatedPerson(ArmPlant):
         return None
 
 
+SIMULATED_PERSON_FILE = "simulated_person.json"
+"""A simulated session's volunteer, the values identification estimates (what ``fesrl report`` compares the fit
+with; a person's true values are never known)."""
+
+
+def simulated_person_truth(person: Any) -> dict[str, Any]:
+    """The simulated volunteer's true strength (recruitable fraction) and recruitment threshold (normalised)."""
+    return {
+        "name": person.name,
+        "recruitable_fraction": float(person.arm.reachable_fraction),
+        "recruitment_threshold": float(person.arm.recruitment.threshold),
+    }
+
+
 @contextlib.contextmanager
 def session_plant(cfg: DictConfig, run_dir: Path, progress: SessionProgress) -> Iterator[Any]:
     """The person of this session: the devices (``hardware_plant``) or, with ``stimulator=sim``, a
@@ -188,6 +203,7 @@ def session_plant(cfg: DictConfig, run_dir: Path, progress: SessionProgress) -> 
     assert isinstance(values, dict)
     person = person_from_mapping(values)
     print(f"simulated session: {person.name} (person=...), the model is person={MODEL_PERSON}")
+    write_json_atomic(run_dir / SIMULATED_PERSON_FILE, simulated_person_truth(person))
     plant = SimulatedPerson(MODEL_SCENARIO, person, random_initial_fitness=1.0)
     try:
         yield plant

@@ -6,8 +6,8 @@ continues at the first unfinished stage instead of starting the volunteer's sess
 =================  =====================================================  ===========================================
 stage              its result                                             on resume
 =================  =====================================================  ===========================================
-imu_calibration    ``imu_calibration.json``                               reused (the IMUs must not have been moved)
-identification     ``episodes/calibration.mcap``, ``identification.json``  the fit is read back
+imu_alignment      ``imu_alignment.json``                                 reused (the IMUs must not have been moved)
+identification     ``episodes/staircase.mcap``, ``identification.json``  the fit is read back
 prepared           ``checkpoints/pretrained.pt`` or ``pid_gains.yaml``    SAC: training continues from ``latest.pt``
 finetune_episodes  ``checkpoints/latest.pt`` after each episode          fine-tuning continues after the last one
 evaluated          ``metrics.json`` with the test results                 nothing left to do
@@ -33,7 +33,7 @@ class ProgressError(ValueError):
 class SessionProgress:
     """The finished stages of one session (module docstring); a fresh session has none."""
 
-    imu_calibration: bool = False
+    imu_alignment: bool = False
     identification: bool = False
     prepared: bool = False
     finetune_episodes: int = 0
@@ -41,7 +41,7 @@ class SessionProgress:
 
     def describe(self) -> str:
         """The finished stages in words, for the resumed session's first line."""
-        done = [name for name in ("imu_calibration", "identification", "prepared") if getattr(self, name)]
+        done = [name for name in ("imu_alignment", "identification", "prepared") if getattr(self, name)]
         if self.finetune_episodes:
             done.append(f"{self.finetune_episodes} fine-tuning episode(s)")
         if self.evaluated:

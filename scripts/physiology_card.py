@@ -1,4 +1,4 @@
-"""Physiology card: measure each simulated person against the calibration targets of docs/calibration.md.
+"""Physiology card: measure each simulated person against the calibration targets of docs/simulated_person.md.
 
 For every person preset (``fesrl/configs/person/*.yaml``) and scenario: the rest angle of the relaxed vertical arm,
 the steady angle against constant intensity, the time constant stimulation takes to halve the stimulated muscles'
@@ -25,7 +25,9 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from fesrl.control.pid import PidController, shipped_gains
-from fesrl.envs.calibration import (
+from fesrl.envs.scenarios import make_env
+from fesrl.envs.trajectories import test_trajectory
+from fesrl.eval.physiology_card import (
     channel_action,
     end_of_test_fitness,
     fatigue_course,
@@ -34,8 +36,6 @@ from fesrl.envs.calibration import (
     rest_trace_deg,
     steady_curve,
 )
-from fesrl.envs.scenarios import make_env
-from fesrl.envs.trajectories import test_trajectory
 from fesrl.eval.plots import save_figure
 
 SCENARIOS = ("vertical", "horizontal", "cycling")

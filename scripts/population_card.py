@@ -17,7 +17,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from fesrl.envs.calibration import fatigue_course, intensity_to_hold, rest_angle_deg
+from fesrl.eval.physiology_card import fatigue_course, intensity_to_hold, rest_angle_deg
 from fesrl.plants.person import person_from_mapping, preset_values
 from fesrl.plants.population import HELD_OUT_SEEDS
 

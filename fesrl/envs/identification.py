@@ -1,6 +1,6 @@
-"""Identify a person's arm: fit the vertical arm model to a recorded calibration session by CMA-ES.
+"""Identify a person's arm: fit the vertical arm model to a recorded staircase by CMA-ES.
 
-The calibration session is open loop: a staircase of stimulation intensities (``CalibrationSchedule``), each held
+The staircase is open loop: a staircase of stimulation intensities (``StaircaseSchedule``), each held
 long enough for the elbow to settle, recorded to MCAP like any episode. Identification replays the *applied*
 intensities on the simulated vertical arm and searches the two parameters that set how much a person's arm moves
 for a given intensity:
@@ -10,7 +10,7 @@ for a given intensity:
   should sit at the motor threshold, so a good calibration gives a threshold near 0).
 
 The fitness is the RMSE (deg) between the simulated and the measured elbow angle. Everything else (anatomy,
-activation dynamics, fatigue) keeps the model's values: a calibration of half a minute cannot identify fatigue.
+activation dynamics, fatigue) keeps the model's values: a staircase of half a minute cannot identify fatigue.
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ THRESHOLD_BOUNDS = (0.0, 0.6)
 
 
 @dataclass(frozen=True)
-class CalibrationSchedule:
+class StaircaseSchedule:
     """An open-loop staircase: each level (normalised intensity) held ``hold_s`` s, after ``rest_s`` s at zero.
 
     The default climbs to 0.6 and back: enough range to see threshold and gain, and short (29 s) so it fatigues
@@ -43,10 +43,10 @@ class CalibrationSchedule:
 
     def __post_init__(self) -> None:
         if not self.levels:
-            raise ValueError("calibration levels must not be empty")
+            raise ValueError("staircase levels must not be empty")
         for level in self.levels:
             if not (math.isfinite(level) and 0.0 <= level <= 1.0):
-                raise ValueError(f"calibration level {level} is not in [0, 1]")
+                raise ValueError(f"staircase level {level} is not in [0, 1]")
         if not self.hold_s > 0 or not self.rest_s >= 0:
             raise ValueError(f"hold_s must be > 0 and rest_s >= 0, got {self.hold_s}, {self.rest_s}")
 
@@ -133,7 +133,7 @@ def identify_arm(
     max_evaluations: int = 120,
     start: tuple[float, float] | None = None,
 ) -> ArmFit:
-    """Fit ``(recruitable_fraction, recruitment_threshold)`` to a calibration recording by CMA-ES.
+    """Fit ``(recruitable_fraction, recruitment_threshold)`` to a staircase recording by CMA-ES.
 
     Args:
         intensity: applied normalised intensity per step, ``(T,)`` or ``(T, 1)``.
@@ -151,7 +151,7 @@ def identify_arm(
 
     angle_deg = np.asarray(angle_deg, dtype=np.float64)
     if len(angle_deg) != len(intensity) or len(angle_deg) < 2:
-        raise ValueError(f"calibration needs matching series of 2+ steps, got {len(intensity)} and {len(angle_deg)}")
+        raise ValueError(f"the staircase needs matching series of 2+ steps, got {len(intensity)} and {len(angle_deg)}")
     lo, hi = FRACTION_BOUNDS
     x0 = [math.log(start[0] / lo) / math.log(hi / lo), (start[1] - THRESHOLD_BOUNDS[0]) / np.ptp(THRESHOLD_BOUNDS)]
     options = {"bounds": [0.0, 1.0], "seed": seed + 1, "maxfevals": max_evaluations, "verbose": -9, "verb_log": 0}

@@ -1,7 +1,8 @@
 """The paper's claims as measurements over seeds: one ``Claim`` per (claim, test trajectory), with a verdict.
 
 The claims (Wannawas et al., abstract and results) and how each is measured on the evaluations ``fesrl report``
-collects (``fesrl.eval.runs``), always ``sac_gru`` (the default SAC-GRU) against ``pid (tuned)`` (CMA-ES gains):
+collects (``fesrl.eval.run_collection``), always ``sac_gru`` (the default SAC-GRU) against ``pid (tuned)`` (CMA-ES
+gains):
 
 - **RMSE within the PID's**: tracking RMSE, paired over seeds.
 - **Fewer overshoots**: max overshoot per test (``overshoot_count`` beside it), paired over seeds.
@@ -29,14 +30,14 @@ import numpy as np
 
 from fesrl.eval.claim_figures import FrontPoint
 from fesrl.eval.metrics import first_last_rmse
-from fesrl.eval.runs import PID_TUNED, Evaluation
+from fesrl.eval.run_collection import PID_TUNED, Evaluation
 from fesrl.eval.stats import paired_test
 
 RL_DEFAULT = "sac_gru"
 ALPHA = 0.05
 SAC_FRONT_KEYS = frozenset({"stimulation_change_weight"})
 PID_FRONT_KEYS = frozenset({"tv_weight", "derivative_filter_s"})
-"""The variant keys (``fesrl.eval.runs.variant``) a front's members may differ in."""
+"""The variant keys (``fesrl.eval.run_collection.variant``) a front's members may differ in."""
 
 
 @dataclass(frozen=True)

@@ -12,7 +12,7 @@ from fesrl.eval.claim_figures import front_figure, muscle_pattern_figure
 from fesrl.eval.claims import ALPHA, RL_DEFAULT, ClaimSet, measure_claims, pattern_profiles
 from fesrl.eval.markdown import fmt, fmt_mean_std, fmt_p, safe_name
 from fesrl.eval.muscle_pattern import uniform_window_share
-from fesrl.eval.runs import PID_TUNED, Evaluation
+from fesrl.eval.run_collection import PID_TUNED, Evaluation
 from fesrl.physiology.cycling_pattern import CHANNEL_NAMES
 
 CLAIMS_NOTE = (

@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from fesrl.eval.runs import Evaluation
+from fesrl.eval.run_collection import Evaluation
 from fesrl.eval.stats import PairedTest, paired_test
 
 PRETRAINED = "SAC-GRU pre-trained"

@@ -30,7 +30,7 @@ from fesrl.eval.population import (
     population_tables,
     role,
 )
-from fesrl.eval.runs import Evaluation
+from fesrl.eval.run_collection import Evaluation
 
 SECTION_NOTE = (
     "Each person is a simulated volunteer met through the `scenario=real` recipe unchanged (`stimulator=sim`: "
@@ -77,21 +77,19 @@ def target_lines(table: PopulationTable) -> list[str]:
 
 
 def identification_errors(evaluations: Sequence[Evaluation]) -> list[IdentificationError]:
-    """Per person, the true values (the drawn person's) against a session's ``identification.json``."""
-    from fesrl.plants.person import person_from_mapping
-
+    """Per person, the true values (the simulated session's ``simulated_person.json``) against its
+    ``identification.json``."""
     found: dict[str, IdentificationError] = {}
     for e in evaluations:
         person = person_id(e)
-        path = e.run_dir / "identification.json"
-        if role(e) is None or person in found or not path.is_file():
+        path, truth_path = e.run_dir / "identification.json", e.run_dir / "simulated_person.json"
+        if role(e) is None or person in found or not path.is_file() or not truth_path.is_file():
             continue
         try:
-            fit = json.loads(path.read_text())
-            truth = person_from_mapping(e.config["person"])
+            fit, truth = json.loads(path.read_text()), json.loads(truth_path.read_text())
             found[person] = IdentificationError(
-                person, truth.arm.reachable_fraction, float(fit["recruitable_fraction"]),
-                truth.arm.recruitment.threshold, float(fit["recruitment_threshold"]),
+                person, float(truth["recruitable_fraction"]), float(fit["recruitable_fraction"]),
+                float(truth["recruitment_threshold"]), float(fit["recruitment_threshold"]),
                 float(fit["rmse_deg"]), float(fit["initial_rmse_deg"]),
             )  # fmt: skip
         except (OSError, ValueError, KeyError, TypeError):

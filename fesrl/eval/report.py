@@ -1,7 +1,7 @@
 """``fesrl report <run or multirun dirs...>``: compare controllers over seeds in ``report.md`` with figures.
 
 Reads every run's ``metrics.json`` and evaluation MCAPs with ``fesrl.runs.load`` (the loader researchers use for
-their own figures; see ``fesrl.eval.runs``), and writes into the output folder
+their own figures; see ``fesrl.eval.run_collection``), and writes into the output folder
 ``report.md`` and ``figures/`` (PNG and SVG): per scenario the training curves over seeds, and per test trajectory a
 table of every metric (mean +- sample standard deviation over seeds) for each controller, paired tests over seeds
 of the RMSE of each RL controller against each PID source, and a tracking figure with one column per controller.
@@ -30,7 +30,7 @@ from fesrl.eval.metrics import OVERSHOOT_COUNT_THRESHOLD, SLOW_ERROR_WINDOW_S, g
 from fesrl.eval.plots import TrackingPanel, comparison_figure, training_curves_figure
 from fesrl.eval.population import role as population_role
 from fesrl.eval.population_report import population_section
-from fesrl.eval.runs import PID_SHIPPED, PID_TUNED, Collection, Evaluation
+from fesrl.eval.run_collection import PID_SHIPPED, PID_TUNED, Collection, Evaluation
 from fesrl.eval.stats import paired_test
 from fesrl.runs import load
 

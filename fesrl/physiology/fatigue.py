@@ -36,7 +36,7 @@ class RienerParams:
     Defaults from Riener et al. (1996) as used in FES simulation (docs/reference/physiology.md). At a fixed 50 Hz pulse
     rate Riener's frequency factor lambda(f) is a constant and absorbed into ``t_fat_s``. The simulated person
     (``fesrl/configs/person/nominal.yaml``) sets 70 s / 117 s: its calibration against FES fatigue data is in
-    docs/calibration.md.
+    docs/simulated_person.md.
     """
 
     mu_min: float = 0.2
@@ -93,7 +93,7 @@ class ThreeCompartmentParams:
 
     Defaults are the generic set of docs/reference/physiology.md; elbow flexors use ``F=0.01703, R=0.00494, r=4.68``,
     extensors ``F=0.01559, R=0.00125, r=25.52``, knee extensors ``F=0.00825, R=0.00076, r=14.85`` (all per s).
-    The simulated person takes the set of each muscle's group and scales ``F`` and ``R`` (docs/calibration.md).
+    The simulated person takes the set of each muscle's group and scales ``F`` and ``R`` (docs/simulated_person.md).
     """
 
     fatigue_rate: float = 0.00970

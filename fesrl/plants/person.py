@@ -4,7 +4,7 @@ A ``Person`` says how a body answers stimulation: recruitment (threshold, satura
 surface FES reaches), activation speed, fatigue (model and parameters), and the arm's passive muscle force and
 forearm mass. Presets live in ``fesrl/configs/person/<name>.yaml`` (``nominal`` is the calibrated default); the
 Hydra runs and ``gymnasium.make(..., person=...)`` read the same files, so there is one source of every value.
-How ``nominal`` was calibrated, against which literature targets: ``docs/calibration.md``.
+How ``nominal`` was calibrated, against which literature targets: ``docs/simulated_person.md``.
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ class ThreeCompartmentSet:
 
     Attributes:
         rate_scale: factor on ``F`` and ``R`` of every group (1 = the published rates, fitted to voluntary
-            contractions); see ``docs/calibration.md`` for the nominal value.
+            contractions); see ``docs/simulated_person.md`` for the nominal value.
         elbow_flexors, elbow_extensors, knee_extensors, generic: the published rates of each group.
     """
 

@@ -7,7 +7,8 @@
 - ``tuning``: CMA-ES over the PID gains, with the best gains' episodes logged.
 - ``checks``: every check that runs before anything is written.
 
-The run record (``metrics.json``) is ``fesrl.logging.run_record``: the runner writes it, ``fesrl.eval.runs`` reads it.
+The run record (``metrics.json``) is ``fesrl.logging.run_record``: the runner writes it,
+``fesrl.eval.run_collection`` reads it.
 
 The commands on top (``fesrl.experiment`` for the simulated scenarios, ``fesrl.real_session`` for ``scenario=real``)
 import from here; nothing here imports them.

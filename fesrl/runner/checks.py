@@ -107,7 +107,7 @@ def compare_groups(cfg: DictConfig, previous: DictConfig | None, resumed: Path, 
                 refuse_change(resumed, f"{group}.{name}", before_values.get(name), now_values.get(name))
 
 
-REAL_RESUME_GROUPS = ("scenario.calibration", "scenario.identification", "scenario.finetune", "controller.train",
+REAL_RESUME_GROUPS = ("scenario.staircase", "scenario.identification", "scenario.finetune", "controller.train",
                       "controller.tune")  # fmt: skip
 """A resumed session keeps its recipe too: the staircase, identification, fine-tuning and budgets. The device paths
 (``*port``: a re-plugged USB adapter may change them) and ``scenario.sensor.*`` may differ."""

@@ -26,7 +26,7 @@ from fesrl.runner.build import (
     trained_sac,
 )
 from fesrl.runner.training import train_sac
-from fesrl.runner.tuning import tune
+from fesrl.runner.tune_run import tune
 
 
 @dataclass(frozen=True)

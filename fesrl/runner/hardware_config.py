@@ -1,4 +1,4 @@
-"""``scenario=real`` settings read from the config: the stimulator's, the calibration staircase, their checks."""
+"""``scenario=real`` settings read from the config: the stimulator's, the current_range staircase, their checks."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from typing import Any
 from omegaconf import DictConfig, OmegaConf
 
 from fesrl.config import ConfigError
-from fesrl.envs.identification import CalibrationSchedule
+from fesrl.envs.identification import StaircaseSchedule
 from fesrl.plants.hardware import whole_ticks
 from fesrl.stim.limits import StimulationLimits
 
@@ -24,7 +24,7 @@ def check_real(cfg: DictConfig) -> None:
         raise ConfigError(f"scenario=real needs stimulator=rehastim1|rehastim2|sim, not {cfg.stimulator.name}")
     if cfg.command == "tune":
         raise ConfigError("scenario=real: `fesrl train scenario=real controller=pid` tunes on the fitted model")
-    calibration_schedule(cfg)
+    staircase_schedule(cfg)
     if cfg.stimulator.name == "sim":
         return
     for key in ("stimulator.port", "scenario.sensor.upper_arm_port", "scenario.sensor.forearm_port"):
@@ -58,18 +58,18 @@ def check_simulated_stimulator(cfg: DictConfig) -> None:
         raise ConfigError(f"stimulator={cfg.stimulator.name} drives a person: use it with scenario=real")
 
 
-def calibration_schedule(cfg: DictConfig) -> CalibrationSchedule:
-    """The open-loop staircase recorded for identification (``scenario.calibration``)."""
-    c = cfg.scenario.calibration
+def staircase_schedule(cfg: DictConfig) -> StaircaseSchedule:
+    """The open-loop staircase recorded for identification (``scenario.staircase``)."""
+    c = cfg.scenario.staircase
     try:
-        return CalibrationSchedule(tuple(float(x) for x in c.levels), float(c.hold_s), float(c.rest_s))
+        return StaircaseSchedule(tuple(float(x) for x in c.levels), float(c.hold_s), float(c.rest_s))
     except (TypeError, ValueError) as error:
-        raise ConfigError(f"scenario.calibration: {error}") from None
+        raise ConfigError(f"scenario.staircase: {error}") from None
 
 
 def stimulator_settings(cfg: DictConfig) -> dict[str, Any]:
     """Keyword arguments of ``make_stimulator`` from the ``stimulator`` group, checked against the device."""
-    from fesrl.stim.current import REHASTIM1, REHASTIM2, CurrentCalibration
+    from fesrl.stim.current import REHASTIM1, REHASTIM2, CurrentRange
     from fesrl.stim.rehastim import stimulator_class
 
     s = cfg.stimulator
@@ -83,24 +83,24 @@ def stimulator_settings(cfg: DictConfig) -> dict[str, Any]:
         if len(values) != len(channels):
             raise ConfigError(f"stimulator.{key} has {len(values)} entries for {len(channels)} channels")
     device = REHASTIM1 if s.name == "rehastim1" else REHASTIM2
-    calibrations = []
+    current_ranges = []
     for lo, hi, width in zip(s.current_min_ma, s.current_max_ma, s.pulse_width_us, strict=True):
         try:
-            calibration = CurrentCalibration(float(lo), float(hi), int(width))
-            calibration.check(device)
+            current_range = CurrentRange(float(lo), float(hi), int(width))
+            current_range.check(device)
         except ValueError as error:
             raise ConfigError(f"stimulator: {error}") from None
-        calibrations.append(calibration)
+        current_ranges.append(current_range)
     try:
         slew = None if s.max_slew_per_s is None else float(s.max_slew_per_s)
         limits = StimulationLimits(float(s.max_intensity), slew)
         max_session_s = None if s.max_session_s is None else float(s.max_session_s)
-        stimulator_class(str(s.name)).validate(channels, calibrations, frequency_hz=float(s.frequency_hz),
+        stimulator_class(str(s.name)).validate(channels, current_ranges, frequency_hz=float(s.frequency_hz),
                                      timeout_s=float(s.ack_timeout_s), max_session_s=max_session_s)  # fmt: skip
     except (TypeError, ValueError) as error:
         raise ConfigError(f"stimulator: {error}") from None
     return {
-        "port": str(s.port), "channels": channels, "calibrations": calibrations,
+        "port": str(s.port), "channels": channels, "current_ranges": current_ranges,
         "frequency_hz": float(s.frequency_hz), "timeout_s": float(s.ack_timeout_s), "limits": limits,
         "max_session_s": None if s.max_session_s is None else float(s.max_session_s),
     }  # fmt: skip

@@ -12,9 +12,9 @@ from typing import Any
 _EXPORTS = {
     "fesrl.sensors.bno055": ("Bno055", "SensorError", "SensorLost", "SensorTimeout"),
     "fesrl.sensors.elbow_imu": ("ElbowImu",),
-    "fesrl.sensors.elbow_angle": ("AngleReading", "ElbowCalibration", "calibrate", "calibrate_two_pose"),
-    "fesrl.sensors.emulated": ("ArmPose", "Bno055Emulator", "EmulatedAngleSource"),
-    "fesrl.sensors.emulated_servers": ("PtyBno055Server", "TcpBno055Server"),
+    "fesrl.sensors.elbow_angle": ("AngleReading", "ElbowAlignment", "align", "align_two_pose"),
+    "fesrl.emulator.imu": ("ArmPose", "Bno055Emulator", "EmulatedAngleSource"),
+    "fesrl.emulator.imu_server": ("PtyBno055Server", "TcpBno055Server"),
 }
 _HOME = {name: module for module, names in _EXPORTS.items() for name in names}
 
@@ -31,7 +31,7 @@ __all__ = [
     "ArmPose",
     "Bno055",
     "Bno055Emulator",
-    "ElbowCalibration",
+    "ElbowAlignment",
     "ElbowImu",
     "EmulatedAngleSource",
     "PtyBno055Server",
@@ -39,6 +39,6 @@ __all__ = [
     "SensorLost",
     "SensorTimeout",
     "TcpBno055Server",
-    "calibrate",
-    "calibrate_two_pose",
+    "align",
+    "align_two_pose",
 ]

@@ -1,7 +1,7 @@
 """BNO055 over a serial port (pyserial): one sensor (``Bno055``); the two-sensor elbow is ``fesrl.sensors.elbow_imu``.
 
 The port is anything ``serial.serial_for_url`` opens: a device (``/dev/ttyUSB0``), a pty path (the emulator in
-``fesrl.sensors.emulated``) or ``socket://host:port``. Settings are the chip's: 115200 bps 8N1 (datasheet 4.7).
+``fesrl.emulator.imu``) or ``socket://host:port``. Settings are the chip's: 115200 bps 8N1 (datasheet 4.7).
 Why the BNO055 (on-chip fusion outputs quaternions; a small documented register protocol): see ``bno055_protocol``.
 
 Failures raise one of three exceptions with a one-line message naming the sensor and port: ``SensorTimeout`` (no

@@ -1,4 +1,4 @@
-"""Elbow flexion from two orientation sensors (upper arm, forearm): quaternion maths and static calibration.
+"""Elbow flexion from two orientation sensors (upper arm, forearm): quaternion maths and static alignment.
 
 Conventions: quaternions are numpy arrays ``(w, x, y, z)`` (the BNO055 register order), Hamilton product, and a
 sensor's orientation ``q`` maps sensor-frame vectors to the world: ``v_world = q v_sensor q*``. Functions broadcast
@@ -9,7 +9,7 @@ With ``q_upper`` the upper-arm sensor, ``a`` the elbow axis in it, ``M`` the for
 the flexion, ``q_rel = R(a, theta) M``; relative to a reference pose ``q_ref`` (flexion ``theta_0``)
 ``conj(q_ref) q_rel = R(conj(M) a, theta - theta_0)``: a pure rotation about the elbow axis expressed in the forearm
 sensor's frame, whatever the mountings. The angle is ``theta_0`` plus the twist of that rotation about the
-calibrated axis (swing-twist decomposition), so forearm pronation about a perpendicular axis is ignored.
+aligned axis (swing-twist decomposition), so forearm pronation about a perpendicular axis is ignored.
 """
 
 from __future__ import annotations
@@ -24,9 +24,9 @@ import numpy as np
 ArrayLike = np.ndarray | Sequence[float] | Sequence[Sequence[float]]
 IDENTITY = np.array([1.0, 0.0, 0.0, 0.0])
 DEFAULT_MAX_SPREAD_DEG = 5.0
-"""Largest rotation of any calibration sample away from the mean: above it the arm was not held still."""
+"""Largest rotation of any alignment sample away from the mean: above it the arm was not held still."""
 DEFAULT_MIN_SEPARATION_DEG = 20.0
-"""Two calibration poses closer than this give a poorly defined elbow axis."""
+"""Two alignment poses closer than this give a poorly defined elbow axis."""
 _EPS = 1e-12
 
 
@@ -156,7 +156,7 @@ class AngleReading(NamedTuple):
 
 
 @dataclass(frozen=True)
-class ElbowCalibration:
+class ElbowAlignment:
     """What turns two sensor orientations into an elbow angle (see the module docstring)."""
 
     reference_q: tuple[float, float, float, float]
@@ -187,7 +187,7 @@ class ElbowCalibration:
         }
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> ElbowCalibration:
+    def from_dict(cls, data: dict[str, Any]) -> ElbowAlignment:
         """Inverse of ``to_dict``; rejects unknown keys.
 
         Raises:
@@ -195,7 +195,7 @@ class ElbowCalibration:
         """
         unknown = set(data) - {"reference_q", "reference_angle_deg", "axis", "method", "pose_rotation_error_deg"}
         if unknown:
-            raise ValueError(f"unknown ElbowCalibration keys: {sorted(unknown)}")
+            raise ValueError(f"unknown ElbowAlignment keys: {sorted(unknown)}")
         q = _unit(np.asarray(data["reference_q"], dtype=float).reshape(4))
         axis = _unit(np.asarray(data["axis"], dtype=float).reshape(3))
         error = data.get("pose_rotation_error_deg")
@@ -228,44 +228,44 @@ def mean_relative_rotation(samples: ArrayLike, max_spread_deg: float = DEFAULT_M
     """
     samples = np.asarray(samples, dtype=float)
     if samples.ndim != 3 or samples.shape[1:] != (2, 4) or len(samples) == 0:
-        raise ValueError(f"calibration samples must be N x 2 x 4 (upper, forearm quaternions), got {samples.shape}")
+        raise ValueError(f"alignment samples must be N x 2 x 4 (upper, forearm quaternions), got {samples.shape}")
     rel = relative_rotation(quat_normalize(samples[:, 0]), quat_normalize(samples[:, 1]))
     mean = average_quaternions(rel)
     spread_deg = float(np.degrees(np.max(quat_angle_between(rel, mean))))
     if spread_deg > max_spread_deg:
-        raise ValueError(f"calibration samples spread {spread_deg:.1f} deg > {max_spread_deg} deg: hold the arm still")
+        raise ValueError(f"alignment samples spread {spread_deg:.1f} deg > {max_spread_deg} deg: hold the arm still")
     return mean
 
 
-def calibrate(
+def align(
     samples: ArrayLike,
     reference_angle_deg: float,
     axis: ArrayLike = (0.0, 0.0, 1.0),
     max_spread_deg: float = DEFAULT_MAX_SPREAD_DEG,
-) -> ElbowCalibration:
-    """Single-pose calibration: static samples at a known flexion, elbow axis given.
+) -> ElbowAlignment:
+    """Single-pose alignment: static samples at a known flexion, elbow axis given.
 
     Args:
         samples: ``(N, 2, 4)`` orientations (upper arm, forearm) held still at the reference pose.
         reference_angle_deg: elbow flexion at that pose, deg (e.g. 90 with the forearm horizontal).
         axis: elbow axis in the forearm sensor's frame (e.g. z when the sensor's z is strapped along the axis).
             An axis off by ``b`` deg reads a rotation ``phi`` as ``2 atan(cos(b) tan(phi / 2))``: about 0.2 deg
-            low at 90 deg for ``b = 5``; use ``calibrate_two_pose`` to estimate it instead.
+            low at 90 deg for ``b = 5``; use ``align_two_pose`` to estimate it instead.
         max_spread_deg: see ``mean_relative_rotation``.
     """
     mean = mean_relative_rotation(samples, max_spread_deg)
-    return ElbowCalibration(_as_tuple(mean), float(reference_angle_deg), _as_tuple(_unit(np.asarray(axis, float))))
+    return ElbowAlignment(_as_tuple(mean), float(reference_angle_deg), _as_tuple(_unit(np.asarray(axis, float))))
 
 
-def calibrate_two_pose(
+def align_two_pose(
     samples_a: ArrayLike,
     angle_a_deg: float,
     samples_b: ArrayLike,
     angle_b_deg: float,
     max_spread_deg: float = DEFAULT_MAX_SPREAD_DEG,
     min_separation_deg: float = DEFAULT_MIN_SEPARATION_DEG,
-) -> ElbowCalibration:
-    """Two-pose calibration: the elbow axis is the axis of the rotation between two static poses.
+) -> ElbowAlignment:
+    """Two-pose alignment: the elbow axis is the axis of the rotation between two static poses.
 
     Pose ``a`` is the reference. The axis is signed so that flexion grows from ``a`` to ``b`` when
     ``angle_b_deg > angle_a_deg``. Any swing between the poses (e.g. pronation) tilts the estimate: keep the
@@ -286,7 +286,7 @@ def calibrate_two_pose(
         raise ValueError(f"poses measured {measured_deg:.1f} deg apart < {min_separation_deg} deg: axis undefined")
     if stated_deg < 0:
         axis = -axis
-    return ElbowCalibration(
+    return ElbowAlignment(
         reference_q=_as_tuple(mean_a),
         reference_angle_deg=float(angle_a_deg),
         axis=_as_tuple(axis),
@@ -307,7 +307,7 @@ def segment_orientations(
         elbow_angle_deg: flexion, deg.
         upper_arm_q: world orientation of the upper-arm sensor (its mounting included).
         forearm_mount_q: forearm sensor relative to the forearm segment, whose frame equals the upper-arm
-            sensor's at 0 deg; a non-identity value is a mounting misalignment that calibration must absorb.
+            sensor's at 0 deg; a non-identity value is a mounting misalignment that alignment must absorb.
         axis: elbow axis in the upper-arm sensor's frame.
 
     Returns:

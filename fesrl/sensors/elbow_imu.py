@@ -1,4 +1,4 @@
-"""The elbow angle from two BNO055s (``ElbowImu``): calibration, reads, and a background reader whose newest angle a
+"""The elbow angle from two BNO055s (``ElbowImu``): alignment, reads, and a background reader whose newest angle a
 control loop takes with its age (``latest``)."""
 
 from __future__ import annotations
@@ -12,13 +12,13 @@ from typing import Any, TypeVar
 import numpy as np
 
 from fesrl.sensors.bno055 import Bno055, SensorError, SensorTimeout
-from fesrl.sensors.elbow_angle import AngleReading, ElbowCalibration, calibrate
+from fesrl.sensors.elbow_angle import AngleReading, ElbowAlignment, align
 
 T = TypeVar("T")
 
 
 SETUP_ATTEMPTS = 3
-"""Tries of one setup read (calibration samples, the reader's first reading) that times out: the timeout is short
+"""Tries of one setup read (alignment samples, the reader's first reading) that times out: the timeout is short
 (a few control ticks) so that the control loop's reads can be retried; setup has time to try again."""
 
 
@@ -33,15 +33,15 @@ def retrying(read: Callable[[], T], attempts: int = SETUP_ATTEMPTS) -> T:
 
 
 class ElbowImu:
-    """Elbow angle from two BNO055s (upper arm, forearm) and an ``ElbowCalibration``.
+    """Elbow angle from two BNO055s (upper arm, forearm) and an ``ElbowAlignment``.
 
     ``read()`` asks both sensors now. ``start()`` runs a background reader that keeps the newest reading;
     ``latest()`` returns it with its age so a control loop can refuse stale data. A timed-out read is retried
     (counted in ``timeouts``; the reading just ages); a reader that failed otherwise makes ``latest()`` raise.
     """
 
-    def __init__(self, upper: Bno055, forearm: Bno055, calibration: ElbowCalibration | None = None) -> None:
-        self.upper, self.forearm, self.calibration = upper, forearm, calibration
+    def __init__(self, upper: Bno055, forearm: Bno055, alignment: ElbowAlignment | None = None) -> None:
+        self.upper, self.forearm, self.alignment = upper, forearm, alignment
         self._lock = threading.Lock()
         self._io_lock = threading.Lock()
         """Serialises port access between ``read()`` callers and the background reader."""
@@ -66,11 +66,11 @@ class ElbowImu:
 
     @classmethod
     def from_ports(
-        cls, upper_port: str, forearm_port: str, calibration: ElbowCalibration | None = None, **kwargs: Any
+        cls, upper_port: str, forearm_port: str, alignment: ElbowAlignment | None = None, **kwargs: Any
     ) -> ElbowImu:
         """Two ``Bno055`` named ``upper_arm`` and ``forearm``; ``kwargs`` (``timeout_s``, ...) go to both."""
         upper = Bno055(upper_port, name="upper_arm", **kwargs)
-        return cls(upper, Bno055(forearm_port, name="forearm", **kwargs), calibration)
+        return cls(upper, Bno055(forearm_port, name="forearm", **kwargs), alignment)
 
     def open(self) -> None:
         """Open and configure both sensors (each tried again after a timeout: ``retrying``)."""
@@ -103,7 +103,7 @@ class ElbowImu:
             return q_upper, q_forearm, 0.5 * (start + time.monotonic())
 
     def collect_static(self, n_samples: int, interval_s: float = 0.01) -> np.ndarray:
-        """``(n_samples, 2, 4)`` orientation pairs for calibration, one every ``interval_s`` s (held still); a read
+        """``(n_samples, 2, 4)`` orientation pairs for alignment, one every ``interval_s`` s (held still); a read
         that times out is retried (``SETUP_ATTEMPTS``)."""
         samples = np.empty((n_samples, 2, 4))
         for i in range(n_samples):
@@ -111,26 +111,26 @@ class ElbowImu:
             time.sleep(interval_s)
         return samples
 
-    def calibrate(
+    def align(
         self, reference_angle_deg: float, *, n_samples: int = 50, axis: Sequence[float] = (0.0, 0.0, 1.0)
-    ) -> ElbowCalibration:
-        """Single-pose calibration at a known flexion (deg); keeps and returns it.
+    ) -> ElbowAlignment:
+        """Single-pose alignment at a known flexion (deg); keeps and returns it.
 
-        For the two-pose variant, call ``collect_static`` at each pose and ``elbow_angle.calibrate_two_pose``.
+        For the two-pose variant, call ``collect_static`` at each pose and ``elbow_angle.align_two_pose``.
         """
-        self.calibration = calibrate(self.collect_static(n_samples), reference_angle_deg, axis)
-        return self.calibration
+        self.alignment = align(self.collect_static(n_samples), reference_angle_deg, axis)
+        return self.alignment
 
     def read(self) -> AngleReading:
         """The elbow angle now.
 
         Raises:
-            SensorError: without a calibration; otherwise as ``Bno055.read_quaternion``.
+            SensorError: without a alignment; otherwise as ``Bno055.read_quaternion``.
         """
-        if self.calibration is None:
-            raise SensorError("ElbowImu has no calibration: call calibrate() or pass an ElbowCalibration")
+        if self.alignment is None:
+            raise SensorError("ElbowImu has no alignment: call align() or pass an ElbowAlignment")
         q_upper, q_forearm, time_s = self.read_quaternions()
-        return AngleReading(float(self.calibration.angle_deg(q_upper, q_forearm)), time_s, q_upper, q_forearm)
+        return AngleReading(float(self.alignment.angle_deg(q_upper, q_forearm)), time_s, q_upper, q_forearm)
 
     # -- background reader --------------------------------------------------------------------------------------
 

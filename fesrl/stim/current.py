@@ -1,6 +1,6 @@
-"""Normalised intensity to stimulation current: per-channel calibration and the device's current grid (pure).
+"""Normalised intensity to stimulation current: per-channel current range and the device's current grid (pure).
 
-A channel is calibrated by its motor threshold ``current_min_ma`` (the smallest current that gives a visible
+A channel's current range is its motor threshold ``current_min_ma`` (the smallest current that gives a visible
 contraction), the largest current the volunteer tolerates ``current_max_ma`` and a fixed pulse width. Intensity 0 is
 off (0 mA); intensity in ``(0, 1]`` maps linearly onto ``current_min_ma..current_max_ma``, rounded *down* to the
 device's current step. Whatever the input (NaN, inf, negative, huge), the result is never above ``current_max_ma``
@@ -54,8 +54,8 @@ REHASTIM2 = DeviceCurrentLimits(
 
 
 @dataclass(frozen=True)
-class CurrentCalibration:
-    """One channel's calibration, measured on the volunteer.
+class CurrentRange:
+    """One channel's current range, measured on the volunteer.
 
     Attributes:
         current_min_ma: motor threshold, in mA: the current for the smallest non-zero intensity.
@@ -75,7 +75,7 @@ class CurrentCalibration:
             raise ValueError(f"pulse_width_us must be an integer, got {self.pulse_width_us!r}")
 
     def violations(self, device: DeviceCurrentLimits) -> list[str]:
-        """Every way this calibration exceeds ``device``'s limits, one sentence each (empty when acceptable)."""
+        """Every way this current range exceeds ``device``'s limits, one sentence each (empty when acceptable)."""
         out = []
         if self.current_max_ma > device.max_current_ma:
             out.append(f"current_max_ma={self.current_max_ma} above the {device.name} maximum {device.max_current_ma}")
@@ -87,22 +87,22 @@ class CurrentCalibration:
         return out
 
     def check(self, device: DeviceCurrentLimits) -> None:
-        """Raise ``ValueError`` naming each limit of ``device`` this calibration breaks."""
+        """Raise ``ValueError`` naming each limit of ``device`` this current range breaks."""
         problems = self.violations(device)
         if problems:
-            raise ValueError("CurrentCalibration: " + "; ".join(problems))
+            raise ValueError("CurrentRange: " + "; ".join(problems))
 
 
 def intensity_to_current_ma(
-    intensity: object, calibrations: Sequence[CurrentCalibration], device: DeviceCurrentLimits
+    intensity: object, current_ranges: Sequence[CurrentRange], device: DeviceCurrentLimits
 ) -> np.ndarray:
     """Current per channel for normalised intensities.
 
     Args:
         intensity: one value per channel (array-like, shape ``(channels,)``), normally the ``SafetyGate`` output.
             Non-finite and non-positive values give 0 mA; values above 1 count as 1.
-        calibrations: one per channel, in the same order.
-        device: the stimulator's limits; every calibration must be within them.
+        current_ranges: one per channel, in the same order.
+        device: the stimulator's limits; every current range must be within them.
 
     Returns:
         Integer currents in mA, shape ``(channels,)``: 0 for intensity 0, else
@@ -110,17 +110,17 @@ def intensity_to_current_ma(
         ``device.current_step_ma``, and at most ``current_max_ma`` and ``device.max_current_ma``.
 
     Raises:
-        ValueError: wrong number of values, or a calibration outside the device's limits.
+        ValueError: wrong number of values, or a current range outside the device's limits.
     """
-    for calibration in calibrations:
-        calibration.check(device)
+    for current_range in current_ranges:
+        current_range.check(device)
     values = np.array(intensity, dtype=np.float64).reshape(-1)
-    if values.shape != (len(calibrations),):
-        raise ValueError(f"{values.size} intensities for {len(calibrations)} channels")
+    if values.shape != (len(current_ranges),):
+        raise ValueError(f"{values.size} intensities for {len(current_ranges)} channels")
     on = np.isfinite(values) & (values > 0.0)
     x = np.where(on, np.minimum(values, 1.0), 0.0)
-    lo = np.array([c.current_min_ma for c in calibrations], dtype=np.float64)
-    hi = np.array([c.current_max_ma for c in calibrations], dtype=np.float64)
+    lo = np.array([c.current_min_ma for c in current_ranges], dtype=np.float64)
+    hi = np.array([c.current_max_ma for c in current_ranges], dtype=np.float64)
     step = device.current_step_ma
     ceiling = np.floor(np.minimum(hi, device.max_current_ma) / step) * step
     wanted = np.floor((lo + x * (hi - lo) + _ROUNDING_TOLERANCE_MA) / step) * step

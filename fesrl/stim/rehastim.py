@@ -1,7 +1,7 @@
 """RehaStim 1 and RehaStim 2 drivers over pyserial: acks with timeouts, keep-alive, and a stop on every exit path.
 
 Every ``set_intensity`` goes through the ``SafetyGate`` (clamp, NaN to 0, slew) and then the channel's current
-calibration (``current.intensity_to_current_ma``) before any byte is written. Every command's answer is awaited for
+range (``current.intensity_to_current_ma``) before any byte is written. Every command's answer is awaited for
 ``timeout_s``; a missing answer, a rejection, a device fault or a serial error raises a ``StimulatorError`` subclass
 with a one-line message, after the driver has tried to send a stop. ``close()`` (and leaving the ``with`` block)
 always sends a stop. RehaStim 1 has no device watchdog: if this process dies, only the host can stop it, so wrap the
@@ -10,7 +10,7 @@ session in ``stop_on_signals``. RehaStim 2 stops by itself 1.2 s after the last 
 
 Example::
 
-    with make_stimulator("rehastim2", port="/dev/ttyUSB0", channels=(1, 2), calibrations=cals) as stim:
+    with make_stimulator("rehastim2", port="/dev/ttyUSB0", channels=(1, 2), current_ranges=cals) as stim:
         with stop_on_signals(stim):
             stim.start()
             currents_ma = stim.set_intensity(np.array([0.2, 0.0]))
@@ -21,7 +21,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from fesrl.stim.current import CurrentCalibration
+from fesrl.stim.current import CurrentRange
 from fesrl.stim.errors import (
     DeviceLost,
     SessionLimitReached,
@@ -55,7 +55,7 @@ def stimulator_class(kind: str) -> type[Stimulator]:
 def make_stimulator(kind: str, **settings: Any) -> Stimulator:
     """A connected driver: ``kind`` is ``'rehastim1'`` or ``'rehastim2'``; ``settings`` are ``Stimulator``'s.
 
-    ``calibrations`` may be mappings of ``CurrentCalibration`` fields and ``limits`` a mapping of
+    ``current_ranges`` may be mappings of ``CurrentRange`` fields and ``limits`` a mapping of
     ``StimulationLimits`` fields (as from a config file).
 
     Raises:
@@ -63,9 +63,9 @@ def make_stimulator(kind: str, **settings: Any) -> Stimulator:
     """
     if kind not in _KINDS:
         raise ValueError(f"unknown stimulator kind {kind!r}; expected one of {sorted(_KINDS)}")
-    cals = [c if isinstance(c, CurrentCalibration) else CurrentCalibration(**c) for c in settings.pop("calibrations")]
+    cals = [c if isinstance(c, CurrentRange) else CurrentRange(**c) for c in settings.pop("current_ranges")]
     limits = settings.get("limits")
     if isinstance(limits, Mapping):
         fields = {k: tuple(v) if isinstance(v, Sequence) and not isinstance(v, str) else v for k, v in limits.items()}
         settings["limits"] = StimulationLimits(**fields)
-    return _KINDS[kind](calibrations=cals, **settings)
+    return _KINDS[kind](current_ranges=cals, **settings)

@@ -19,7 +19,7 @@ import numpy as np
 import serial
 
 from fesrl.stim import sciencemode1 as sm1
-from fesrl.stim.current import CurrentCalibration, DeviceCurrentLimits, intensity_to_current_ma
+from fesrl.stim.current import CurrentRange, DeviceCurrentLimits, intensity_to_current_ma
 from fesrl.stim.errors import (
     DeviceLost,
     SessionLimitReached,
@@ -52,7 +52,7 @@ class Stimulator(ABC):
     Args:
         port: ``/dev/ttyUSB0``, a pty path, or any pyserial URL such as ``socket://host:port``.
         channels: stimulator channels 1-8, strictly ascending; intensity index ``i`` drives ``channels[i]``.
-        calibrations: one ``CurrentCalibration`` per channel, within the device's limits.
+        current_ranges: one ``CurrentRange`` per channel, within the device's limits.
         frequency_hz: stimulation frequency (Hz), rounded to the device's 0.5 ms grid (``frequency_hz`` attribute).
         timeout_s: how long to wait for each answer, and for a blocked write (s).
         limits: the ``SafetyGate`` limits (normalised intensity ceiling, slew limit).
@@ -71,14 +71,14 @@ class Stimulator(ABC):
         self,
         port: str,
         channels: Sequence[int],
-        calibrations: Sequence[CurrentCalibration],
+        current_ranges: Sequence[CurrentRange],
         *,
         frequency_hz: float = 50.0,
         timeout_s: float = 0.5,
         limits: StimulationLimits | None = None,
         max_session_s: float | None = None,
     ) -> None:
-        self._check_settings(channels, calibrations, frequency_hz, timeout_s, max_session_s)
+        self._check_settings(channels, current_ranges, frequency_hz, timeout_s, max_session_s)
         self.port, self.timeout_s, self.max_session_s = port, float(timeout_s), max_session_s
         self.name = f"{type(self).__name__} on {port}"
         self._gate = SafetyGate(len(self.channels), limits)
@@ -107,7 +107,7 @@ class Stimulator(ABC):
     def validate(
         cls,
         channels: Sequence[int],
-        calibrations: Sequence[CurrentCalibration],
+        current_ranges: Sequence[CurrentRange],
         *,
         frequency_hz: float = 50.0,
         timeout_s: float = 0.5,
@@ -116,31 +116,31 @@ class Stimulator(ABC):
         """Every check of the constructor's settings, without opening a port (a config's pre-check); returns the
         stimulation frequency the device will run at (Hz); raises ``ValueError`` like the constructor."""
         probe = cls.__new__(cls)
-        probe._check_settings(channels, calibrations, frequency_hz, timeout_s, max_session_s)
+        probe._check_settings(channels, current_ranges, frequency_hz, timeout_s, max_session_s)
         return probe.frequency_hz
 
     def _check_settings(
         self,
         channels: Sequence[int],
-        calibrations: Sequence[CurrentCalibration],
+        current_ranges: Sequence[CurrentRange],
         frequency_hz: float,
         timeout_s: float,
         max_session_s: float | None,
     ) -> None:
         """Check the settings and derive the channel mask, pulse widths and device frequency from them."""
-        self.channels, self.calibrations = tuple(channels), tuple(calibrations)
+        self.channels, self.current_ranges = tuple(channels), tuple(current_ranges)
         if not self.channels or list(self.channels) != sorted(set(self.channels)):
             raise ValueError(f"channels must be non-empty and strictly ascending, got {self.channels}")
-        if len(self.calibrations) != len(self.channels):
-            raise ValueError(f"{len(self.calibrations)} calibrations for {len(self.channels)} channels")
-        for calibration in self.calibrations:
-            calibration.check(self.device)
+        if len(self.current_ranges) != len(self.channels):
+            raise ValueError(f"{len(self.current_ranges)} current_ranges for {len(self.channels)} channels")
+        for current_range in self.current_ranges:
+            current_range.check(self.device)
         if not (math.isfinite(timeout_s) and timeout_s > 0):
             raise ValueError(f"timeout_s must be > 0, got {timeout_s}")
         if max_session_s is not None and not (math.isfinite(max_session_s) and max_session_s > 0):
             raise ValueError(f"max_session_s must be > 0 or None, got {max_session_s}")
         self._mask = sm1.channel_mask(self.channels)
-        self._pulse_widths_us = [c.pulse_width_us for c in self.calibrations]
+        self._pulse_widths_us = [c.pulse_width_us for c in self.current_ranges]
         self.frequency_hz = self._configure(frequency_hz)
 
     # Protocol-specific parts.
@@ -201,7 +201,7 @@ class Stimulator(ABC):
                 raise StimulatorStateError(f"{self.name}: set_intensity() before start()")
             now_s = time.monotonic()
             safe = self._gate.apply(intensity, now_s - self._last_update_s)
-            currents = intensity_to_current_ma(safe, self.calibrations, self.device)
+            currents = intensity_to_current_ma(safe, self.current_ranges, self.device)
             with self._failsafe():
                 self._send_update(currents)
             self._currents, self._last_update_s = currents, now_s

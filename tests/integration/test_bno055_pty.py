@@ -22,7 +22,7 @@ from fesrl.sensors import (
 )
 from fesrl.sensors import bno055_protocol as proto
 from fesrl.sensors.bno055_protocol import OperationMode, Register, Status
-from fesrl.sensors.elbow_angle import calibrate_two_pose, quat_angle_between, quat_from_axis_angle, quat_multiply
+from fesrl.sensors.elbow_angle import align_two_pose, quat_angle_between, quat_from_axis_angle, quat_multiply
 
 UPPER_ARM_Q = quat_from_axis_angle([0.2, 1.0, -0.4], 1.1)
 """Upper-arm sensor in the world: arbitrary."""
@@ -128,7 +128,7 @@ def test_socket_url(pose: ArmPose) -> None:
         assert math.degrees(quat_angle_between(bno.read_quaternion(), pose.forearm_orientation())) < LSB_DEG
 
 
-def calibrated_imu(servers, pose: ArmPose) -> ElbowImu:
+def aligned_imu(servers, pose: ArmPose) -> ElbowImu:
     imu = ElbowImu.from_ports(servers[0].device_path, servers[1].device_path)
     imu.open()
     poses = []
@@ -136,12 +136,12 @@ def calibrated_imu(servers, pose: ArmPose) -> ElbowImu:
         pose.angle_deg = angle
         settle()
         poses.append(imu.collect_static(10, interval_s=0.002))
-    imu.calibration = calibrate_two_pose(poses[0], 30.0, poses[1], 110.0)
+    imu.alignment = align_two_pose(poses[0], 30.0, poses[1], 110.0)
     return imu
 
 
 def test_elbow_imu_reads_the_emulated_angle_after_calibration(servers, pose: ArmPose) -> None:
-    with calibrated_imu(servers, pose) as imu:
+    with aligned_imu(servers, pose) as imu:
         for angle in (0.0, 15.0, 60.0, 95.0, 145.0):
             pose.angle_deg = angle
             settle()
@@ -151,7 +151,7 @@ def test_elbow_imu_reads_the_emulated_angle_after_calibration(servers, pose: Arm
 
 
 def test_reading_rate_for_both_sensors(servers, pose: ArmPose) -> None:
-    with calibrated_imu(servers, pose) as imu:
+    with aligned_imu(servers, pose) as imu:
         n, start = 0, time.monotonic()
         while time.monotonic() - start < 0.5:
             imu.read()
@@ -162,7 +162,7 @@ def test_reading_rate_for_both_sensors(servers, pose: ArmPose) -> None:
 
 
 def test_background_reader_keeps_the_latest_reading_and_reports_loss(servers, pose: ArmPose) -> None:
-    with calibrated_imu(servers, pose) as imu:
+    with aligned_imu(servers, pose) as imu:
         assert imu.latest() == (None, math.inf)
         imu.start(rate_hz=200.0)
         pose.angle_deg = 80.0
@@ -179,7 +179,7 @@ def test_background_reader_keeps_the_latest_reading_and_reports_loss(servers, po
 
 def test_background_reader_survives_a_silent_spell_and_the_reading_ages(servers, pose: ArmPose) -> None:
     upper_emulator = servers[0].emulator
-    with calibrated_imu(servers, pose) as imu:
+    with aligned_imu(servers, pose) as imu:
         imu.start(rate_hz=200.0)
         upper_emulator.silent = True
         time.sleep(0.35)

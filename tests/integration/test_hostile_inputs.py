@@ -175,7 +175,7 @@ def real_cases() -> list[tuple[list[str], str]]:
               ([*real, "scenario.sensor.axis=[1,0]"], "axis=[1.0, 0.0]"),
               ([*real, "scenario.env.control_period_s=0.03"], "whole number"),
               ([*real, "scenario.loop_period_s=0"], "loop_period_s"),
-              ([*real, "scenario.calibration.levels=[abc]"], "calibration")]
+              ([*real, "scenario.staircase.levels=[abc]"], "staircase")]
     return cases
 
 

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from fesrl.control.pid import PidController, PidGains
+from fesrl.control.pid_tuning import change_penalty, episode_fitness, tune_pid
 from fesrl.control.rollout import run_episode
-from fesrl.control.tuning import change_penalty, episode_fitness, tune_pid
 from fesrl.envs.scenarios import make_env
 from fesrl.measures import rmse
 

@@ -23,13 +23,13 @@ from fesrl.logging.mcap_read import read_episode
 
 FESRL = [sys.executable, "-m", "fesrl.cli"]
 EVENT = re.compile(r"^stimulation (on|off).*monotonic ([0-9.]+) s")
-TOLERANT = ["scenario.sensor.max_sample_age_s=0.3", "scenario.sensor.calibration_samples=10", "progress=false"]
+TOLERANT = ["scenario.sensor.max_sample_age_s=0.3", "scenario.sensor.alignment_samples=10", "progress=false"]
 """The hardware default staleness limit is 0.1 s; a test machine running other jobs on 2 cores can starve the IMU
 reader thread for longer than that, which (correctly) ends the session. The stale-reading stop itself is tested in
 tests/unit/test_hardware_plant.py."""
 SHORT_CALIBRATION = [*TOLERANT,
     "scenario.env.episode_s=4", "scenario.finetune.episodes=2", "scenario.finetune.episode_s=3",
-    "scenario.calibration.levels=[0.2,0.35,0.3]", "scenario.calibration.hold_s=1", "scenario.calibration.rest_s=0.5",
+    "scenario.staircase.levels=[0.2,0.35,0.3]", "scenario.staircase.hold_s=1", "scenario.staircase.rest_s=0.5",
     "scenario.identification.max_evaluations=12",
 ]  # fmt: skip
 SHORT_SESSION = [*SHORT_CALIBRATION, "controller.train.episodes=2", "controller.agent.updates_per_episode=20",
@@ -129,8 +129,8 @@ def test_a_whole_session_calibrates_identifies_finetunes_and_evaluates(protocol,
     assert [row["episode"] for row in metrics["train"]["history"]] == [0, 1, 2, 3]
     assert metrics["eval"]["trajectory"]["rmse"] < 40.0
     assert metrics["timing"]["ticks"] > 0 and metrics["eval_timing"]["jitter_p99_ms"] >= 0  # bounds: bench_realtime
-    assert json.loads((run_dir / "imu_calibration.json").read_text())["reference_angle_deg"] > 0
-    calibration = read_episode(run_dir / "episodes" / "calibration.mcap")
+    assert json.loads((run_dir / "imu_alignment.json").read_text())["reference_angle_deg"] > 0
+    calibration = read_episode(run_dir / "episodes" / "staircase.mcap")
     assert calibration.complete and calibration.current_ma is not None
     assert calibration.current_ma.max() > 0  # the staircase really stimulated, in mA
     assert len(calibration.sensor_time_s) > 0 and calibration.sensor_time_s[-1] > 0  # the IMUs' raw readings
@@ -177,16 +177,16 @@ def test_a_stopped_session_resumes_at_its_first_unfinished_stage(protocol, emula
     assert proc.returncode == 143, err[-2000:]
     assert f"continue with: fesrl run resume={run_dir}" in err.strip().splitlines()[-1]
     stopped = json.loads((run_dir / "session.json").read_text())
-    assert stopped["imu_calibration"] and stopped["identification"] and stopped["prepared"]
+    assert stopped["imu_alignment"] and stopped["identification"] and stopped["prepared"]
     assert 1 <= stopped["finetune_episodes"] < 3 and not stopped["evaluated"]
-    staircase = (run_dir / "episodes" / "calibration.mcap").stat().st_mtime_ns
+    staircase = (run_dir / "episodes" / "staircase.mcap").stat().st_mtime_ns
     resumed = client(protocol, emulator, "run", tmp_path / "again", *session, f"resume={run_dir}")
     out, err = resumed.communicate(timeout=240)
     assert resumed.returncode == 0, err[-2000:]
-    for reused in ("IMU calibration: reused", "identification: reused", "training: continues from"):
+    for reused in ("IMU alignment: reused", "identification: reused", "training: continues from"):
         assert reused in out, out[-2000:]
-    assert "calibration: open-loop staircase" not in out and "pretrain episode" not in out
-    assert (run_dir / "episodes" / "calibration.mcap").stat().st_mtime_ns == staircase  # not recorded again
+    assert "staircase: open-loop" not in out and "pretrain episode" not in out
+    assert (run_dir / "episodes" / "staircase.mcap").stat().st_mtime_ns == staircase  # not recorded again
     metrics = json.loads((run_dir / "metrics.json").read_text())
     assert metrics["train"]["phases"] == {"pretrain": 2, "finetune": 3}
     assert [row["episode"] for row in metrics["train"]["history"]] == [0, 1, 2, 3, 4]
@@ -256,11 +256,11 @@ def test_a_simulated_session_runs_the_same_recipe_on_a_drawn_person_without_devi
     assert len(evaluation.time_s) == 30 and evaluation.applied.max() > 0  # 3 s at 10 Hz, stimulating the person
     fit = metrics["identification"]
     assert fit["rmse_deg"] < fit["initial_rmse_deg"]  # the fitted nominal model replays the drawn person better
-    calibration = read_episode(run_dir / "episodes" / "calibration.mcap")
+    calibration = read_episode(run_dir / "episodes" / "staircase.mcap")
     assert calibration.complete and calibration.current_ma is None  # simulated: no device currents
     progress = json.loads((run_dir / "session.json").read_text())
     assert progress["identification"] and progress["prepared"] and progress["evaluated"]
-    assert not progress["imu_calibration"]  # no IMUs to calibrate
+    assert not progress["imu_alignment"]  # no IMUs to calibrate
 
 
 @pytest.mark.parametrize("protocol", ["rehastim2"])
@@ -292,9 +292,9 @@ def test_identification_through_the_devices_recovers_the_emulated_persons_arm(tm
     """A stronger person with a higher motor threshold, seen only through the RehaStim 2 and the two BNO055s."""
     from hydra import compose, initialize_config_module
 
-    from fesrl.emulate import EmulatedPerson, PersonConfig
+    from fesrl.emulator.command import EmulatedPerson, PersonConfig
     from fesrl.plants.person import nominal_person
-    from fesrl.real_session import calibrate_and_identify, real_env
+    from fesrl.real_session import real_env, record_staircase_and_identify
     from fesrl.session_devices import hardware_plant
 
     person = PersonConfig(strength=1.5, threshold_ma=18.0, saturation_ma=40.0)
@@ -302,11 +302,11 @@ def test_identification_through_the_devices_recovers_the_emulated_persons_arm(tm
         with initialize_config_module(config_module="fesrl.configs", version_base="1.3"):
             cfg = compose("config", [*emulated.client_overrides().split(), "scenario=real", "stimulator=rehastim2",
                                      "controller=pid", "command=train", *TOLERANT[:1],
-                                     "scenario.calibration.levels=[0.3,0.35,0.4,0.45,0.35]",
-                                     "scenario.calibration.hold_s=1.5",
+                                     "scenario.staircase.levels=[0.3,0.35,0.4,0.45,0.35]",
+                                     "scenario.staircase.hold_s=1.5",
                                      "scenario.identification.max_evaluations=120"])  # fmt: skip
         with hardware_plant(cfg, tmp_path) as plant:
-            fit = calibrate_and_identify(cfg, real_env(cfg, plant), tmp_path)
+            fit = record_staircase_and_identify(cfg, real_env(cfg, plant), tmp_path)
     # The config maps intensity (0, 1] to 10..40 mA: the person's 18 mA threshold sits at (18 - 10) / 30.
     assert fit.recruitable_fraction == pytest.approx(nominal_person().arm.reachable_fraction * 1.5, rel=0.1)
     assert fit.recruitment_threshold == pytest.approx((18 - 10) / 30, abs=0.03)

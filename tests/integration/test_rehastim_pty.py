@@ -19,10 +19,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from fesrl.emulator.stimulator import ChannelOutput, PtyDeviceServer, ScienceMode1Device, ScienceMode2Device
 from fesrl.stim import sciencemode1 as sm1
 from fesrl.stim import sciencemode2 as sm2
-from fesrl.stim.current import CurrentCalibration
-from fesrl.stim.emulator import ChannelOutput, PtyDeviceServer, ScienceMode1Device, ScienceMode2Device
+from fesrl.stim.current import CurrentRange
 from fesrl.stim.limits import StimulationLimits
 from fesrl.stim.rehastim import (
     DeviceLost,
@@ -39,7 +39,7 @@ from fesrl.stim.rehastim import (
 KINDS = ["rehastim1", "rehastim2"]
 DEVICES = {"rehastim1": ScienceMode1Device, "rehastim2": ScienceMode2Device}
 CHANNELS = (1, 5)
-CALIBRATIONS = (CurrentCalibration(10, 40, 200), CurrentCalibration(8, 30, 300))
+CALIBRATIONS = (CurrentRange(10, 40, 200), CurrentRange(8, 30, 300))
 TIMEOUT_S = 0.2
 REPO = Path(__file__).resolve().parents[2]
 
@@ -76,7 +76,7 @@ def server(kind: str, recorder: Recorder) -> Iterator[PtyDeviceServer]:
 
 
 def connect(kind: str, server: PtyDeviceServer, **settings: object) -> Stimulator:
-    defaults = {"channels": CHANNELS, "calibrations": CALIBRATIONS, "timeout_s": TIMEOUT_S}
+    defaults = {"channels": CHANNELS, "current_ranges": CALIBRATIONS, "timeout_s": TIMEOUT_S}
     return make_stimulator(kind, port=server.device_path, **{**defaults, **settings})
 
 
@@ -228,11 +228,11 @@ CHILD = textwrap.dedent(
     """
     import sys, time
     import numpy as np
-    from fesrl.stim.current import CurrentCalibration
+    from fesrl.stim.current import CurrentRange
     from fesrl.stim.rehastim import make_stimulator, stop_on_signals
 
     kind, port = sys.argv[1], sys.argv[2]
-    stim = make_stimulator(kind, port=port, channels=(1,), calibrations=[CurrentCalibration(10, 40, 200)])
+    stim = make_stimulator(kind, port=port, channels=(1,), current_ranges=[CurrentRange(10, 40, 200)])
     try:
         with stop_on_signals(stim):  # no close(): only the signal handler can stop it
             stim.start()
@@ -313,17 +313,17 @@ def test_settings_are_checked_before_the_port_is_opened():
     missing = "/dev/no-such-stimulator"
     cal = {"current_min_ma": 10, "current_max_ma": 40, "pulse_width_us": 200}
     with pytest.raises(ValueError, match="unknown stimulator kind 'rehastim3'"):
-        make_stimulator("rehastim3", port=missing, channels=(1,), calibrations=[cal])
+        make_stimulator("rehastim3", port=missing, channels=(1,), current_ranges=[cal])
     with pytest.raises(ValueError, match="above the RehaStim 1 maximum"):
-        make_stimulator("rehastim1", port=missing, channels=(1,), calibrations=[{**cal, "current_max_ma": 130}])
+        make_stimulator("rehastim1", port=missing, channels=(1,), current_ranges=[{**cal, "current_max_ma": 130}])
     with pytest.raises(ValueError, match="strictly ascending"):
-        make_stimulator("rehastim2", port=missing, channels=(2, 1), calibrations=[cal, cal])
+        make_stimulator("rehastim2", port=missing, channels=(2, 1), current_ranges=[cal, cal])
     with pytest.raises(ValueError, match="frequency_hz=1000"):
-        make_stimulator("rehastim2", port=missing, channels=(1,), calibrations=[cal], frequency_hz=1000)
+        make_stimulator("rehastim2", port=missing, channels=(1,), current_ranges=[cal], frequency_hz=1000)
     with pytest.raises(ValueError, match="max_intensity"):
-        make_stimulator("rehastim2", port=missing, channels=(1,), calibrations=[cal], limits={"max_intensity": 2})
+        make_stimulator("rehastim2", port=missing, channels=(1,), current_ranges=[cal], limits={"max_intensity": 2})
     with pytest.raises(DeviceLost, match="cannot open the port") as caught:
-        make_stimulator("rehastim1", port=missing, channels=(1,), calibrations=[cal])
+        make_stimulator("rehastim1", port=missing, channels=(1,), current_ranges=[cal])
     assert "\n" not in str(caught.value)
 
 
@@ -331,7 +331,7 @@ def test_settings_are_checked_before_the_port_is_opened():
 def test_factory_takes_config_mappings(kind, server):
     cals = [{"current_min_ma": 10, "current_max_ma": 40, "pulse_width_us": 200}] * 2
     limits = {"max_intensity": [0.5, 1.0]}
-    with make_stimulator(kind, port=server.device_path, channels=[2, 3], calibrations=cals, limits=limits) as stim:
+    with make_stimulator(kind, port=server.device_path, channels=[2, 3], current_ranges=cals, limits=limits) as stim:
         stim.start()
         assert stim.set_intensity(np.array([1.0, 1.0])).tolist() == [24, 40]
         assert [o.current_ma for o in server.output()[1:3]] == [24, 40]
@@ -352,7 +352,7 @@ def test_socket_url_reaches_a_device_over_tcp():
     thread.start()
     try:
         url = f"socket://127.0.0.1:{port}"
-        with make_stimulator("rehastim1", port=url, channels=(2,), calibrations=[CALIBRATIONS[0]]) as stim:
+        with make_stimulator("rehastim1", port=url, channels=(2,), current_ranges=[CALIBRATIONS[0]]) as stim:
             stim.start()
             assert stim.set_intensity(np.array([1.0])).tolist() == [40]
             assert device.output(0.0)[1].current_ma == 40

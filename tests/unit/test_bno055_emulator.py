@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from fesrl.emulator.imu import RESET_TIME_S, Bno055Emulator, EmulatedAngleSource
 from fesrl.sensors import bno055_protocol as proto
 from fesrl.sensors.bno055_protocol import OperationMode, ReadResponse, Register, Status, StatusResponse
 from fesrl.sensors.elbow_angle import quat_from_axis_angle
-from fesrl.sensors.emulated import RESET_TIME_S, Bno055Emulator, EmulatedAngleSource
 
 
 class Clock:

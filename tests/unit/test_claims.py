@@ -17,7 +17,7 @@ from fesrl.eval.claims import (
     verdict,
 )
 from fesrl.eval.muscle_pattern import crank_angle_profile, uniform_window_share, window_share
-from fesrl.eval.runs import PID_TUNED, Evaluation, run_label, variant
+from fesrl.eval.run_collection import PID_TUNED, Evaluation, run_label, variant
 from fesrl.physiology.cycling_pattern import muscle_selection_pattern
 
 

@@ -10,10 +10,10 @@ import pytest
 from hydra import compose, initialize_config_module
 
 from fesrl.config import ConfigError, check_schema
-from fesrl.config_schema import SCHEMAS, AgentConfig, CalibrationConfig, EmulatorConfig
+from fesrl.config_schema import SCHEMAS, AgentConfig, EmulatorConfig, StaircaseConfig
 from fesrl.control.sac_gru_config import SACGRUConfig
 
-CHECKED_ELSEWHERE = {EmulatorConfig: "fesrl.emulate.PersonConfig", CalibrationConfig: "CalibrationSchedule",
+CHECKED_ELSEWHERE = {EmulatorConfig: "fesrl.emulator.command.PersonConfig", StaircaseConfig: "CalibrationSchedule",
                      AgentConfig: "SACGRUConfig"}  # fmt: skip
 """Schemas whose numbers another dataclass checks when it is built from them."""
 LISTS_CHECKED_ELSEWHERE = {"RehaStimConfig.current_min_ma", "RehaStimConfig.current_max_ma",

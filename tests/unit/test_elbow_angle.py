@@ -12,10 +12,10 @@ from hypothesis import strategies as st
 
 from fesrl.sensors.elbow_angle import (
     IDENTITY,
-    ElbowCalibration,
+    ElbowAlignment,
+    align,
+    align_two_pose,
     average_quaternions,
-    calibrate,
-    calibrate_two_pose,
     quat_angle_between,
     quat_conjugate,
     quat_from_axis_angle,
@@ -139,7 +139,7 @@ def test_single_pose_calibration_within_half_a_degree_under_misalignment(seed: i
     upper = random_quaternion(rng)  # any upper-arm sensor orientation: it cancels
     # forearm sensor: any rotation about the elbow axis, plus up to 5 deg of tilt off it
     mount = quat_multiply(quat_from_axis_angle(ELBOW_AXIS, rng.uniform(-math.pi, math.pi)), small_rotation(rng, 5.0))
-    cal = calibrate(static_samples(90.0, upper, mount, rng), 90.0, axis=ELBOW_AXIS)
+    cal = align(static_samples(90.0, upper, mount, rng), 90.0, axis=ELBOW_AXIS)
     for angle in (0.0, 20.0, 45.0, 90.0, 120.0, 145.0):
         q_upper, q_forearm = segment_orientations(angle, upper, mount, ELBOW_AXIS)
         assert cal.angle_deg(q_upper, q_forearm) == pytest.approx(angle, abs=0.5)
@@ -150,8 +150,8 @@ def test_a_badly_tilted_axis_is_detectably_wrong_and_two_pose_fixes_it() -> None
     upper = random_quaternion(rng)
     mount = random_quaternion(rng)  # arbitrary forearm mounting: the nominal axis is meaningless
     samples_30 = static_samples(30.0, upper, mount, rng)
-    nominal = calibrate(samples_30, 30.0, axis=ELBOW_AXIS)
-    cal = calibrate_two_pose(samples_30, 30.0, static_samples(110.0, upper, mount, rng), 110.0)
+    nominal = align(samples_30, 30.0, axis=ELBOW_AXIS)
+    cal = align_two_pose(samples_30, 30.0, static_samples(110.0, upper, mount, rng), 110.0)
     true_axis = quat_rotate(quat_conjugate(mount), ELBOW_AXIS)  # elbow axis in the forearm sensor's frame
     assert math.degrees(math.acos(np.clip(np.dot(cal.axis, true_axis), -1, 1))) < 1.0
     assert cal.method == "two_pose" and abs(cal.pose_rotation_error_deg) < 0.5
@@ -165,7 +165,7 @@ def test_two_pose_axis_sign_follows_the_stated_angles() -> None:
     upper, mount = random_quaternion(rng), random_quaternion(rng)
     a = static_samples(100.0, upper, mount, rng, noise_deg=0.0)
     b = static_samples(40.0, upper, mount, rng, noise_deg=0.0)
-    cal = calibrate_two_pose(a, 100.0, b, 40.0)
+    cal = align_two_pose(a, 100.0, b, 40.0)
     for angle in (10.0, 70.0, 140.0):
         assert cal.angle_deg(*segment_orientations(angle, upper, mount, ELBOW_AXIS)) == pytest.approx(angle, abs=1e-6)
 
@@ -173,7 +173,7 @@ def test_two_pose_axis_sign_follows_the_stated_angles() -> None:
 def test_pronation_does_not_change_the_angle() -> None:
     rng = np.random.default_rng(4)
     upper, mount = random_quaternion(rng), small_rotation(rng, 3.0)
-    cal = calibrate_two_pose(static_samples(0.0, upper, mount, rng), 0.0, static_samples(90.0, upper, mount, rng), 90.0)
+    cal = align_two_pose(static_samples(0.0, upper, mount, rng), 0.0, static_samples(90.0, upper, mount, rng), 90.0)
     long_axis = np.array([1.0, 0.0, 0.0])  # the forearm's long axis, perpendicular to the elbow axis
     for pronation_deg in (-60.0, 30.0, 80.0):
         pronated = quat_multiply(quat_from_axis_angle(long_axis, math.radians(pronation_deg)), mount)
@@ -184,7 +184,7 @@ def test_sign_flipped_inputs_and_arrays() -> None:
     rng = np.random.default_rng(5)
     upper, mount = random_quaternion(rng), random_quaternion(rng)
     true_axis = quat_rotate(quat_conjugate(mount), ELBOW_AXIS)
-    cal = calibrate(static_samples(60.0, upper, mount, rng, noise_deg=0.0), 60.0, true_axis)
+    cal = align(static_samples(60.0, upper, mount, rng, noise_deg=0.0), 60.0, true_axis)
     q_upper, q_forearm = segment_orientations(100.0, upper, mount, ELBOW_AXIS)
     for su, sf in ((1, 1), (-1, 1), (1, -1), (-1, -1)):
         assert cal.angle_deg(su * q_upper, sf * q_forearm) == pytest.approx(100.0, abs=1e-6)
@@ -197,21 +197,21 @@ def test_calibration_rejects_motion_close_poses_and_bad_shapes() -> None:
     rng = np.random.default_rng(6)
     moving = np.concatenate([static_samples(a, IDENTITY, IDENTITY, rng, n=5) for a in (40.0, 60.0)])
     with pytest.raises(ValueError, match="hold the arm still"):
-        calibrate(moving, 50.0)
+        align(moving, 50.0)
     still = static_samples(40.0, IDENTITY, IDENTITY, rng)
     with pytest.raises(ValueError, match="axis undefined"):
-        calibrate_two_pose(still, 40.0, static_samples(45.0, IDENTITY, IDENTITY, rng), 45.0)
+        align_two_pose(still, 40.0, static_samples(45.0, IDENTITY, IDENTITY, rng), 45.0)
     with pytest.raises(ValueError, match="axis undefined"):  # stated 60 deg apart, measured ~0
-        calibrate_two_pose(still, 40.0, still, 100.0)
+        align_two_pose(still, 40.0, still, 100.0)
     with pytest.raises(ValueError, match="N x 2 x 4"):
-        calibrate(np.zeros((5, 4)), 0.0)
+        align(np.zeros((5, 4)), 0.0)
 
 
 def test_calibration_json_round_trip() -> None:
     rng = np.random.default_rng(8)
     upper, mount = random_quaternion(rng), random_quaternion(rng)
-    cal = calibrate_two_pose(static_samples(20, upper, mount, rng), 20, static_samples(90, upper, mount, rng), 90)
-    back = ElbowCalibration.from_dict(json.loads(json.dumps(cal.to_dict())))
+    cal = align_two_pose(static_samples(20, upper, mount, rng), 20, static_samples(90, upper, mount, rng), 90)
+    back = ElbowAlignment.from_dict(json.loads(json.dumps(cal.to_dict())))
     assert back == cal
     with pytest.raises(ValueError, match="unknown"):
-        ElbowCalibration.from_dict({**cal.to_dict(), "offset": 1.0})
+        ElbowAlignment.from_dict({**cal.to_dict(), "offset": 1.0})

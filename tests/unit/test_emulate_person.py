@@ -1,6 +1,6 @@
 """``fesrl emulate`` serving a preset person (``stimulator.emulator.person``): the same person and arm as a simulated
-session's, the client's current mapping inverted, the legacy person unchanged, bad values refused (fesrl/emulate.py,
-fesrl/emulate_person.py)."""
+session's, the client's current mapping inverted, the legacy person unchanged, bad values refused
+(fesrl/emulator/command.py, fesrl/emulator/person.py)."""
 
 from __future__ import annotations
 
@@ -13,28 +13,28 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fesrl.emulate import EmulatedArm, EmulatedPerson, PersonConfig
-from fesrl.emulate_person import (
+from fesrl.emulator.command import EmulatedArm, EmulatedPerson, PersonConfig
+from fesrl.emulator.person import (
     ServedImperfections,
     delay_samples,
     intensity_from_output,
     served_person,
 )
+from fesrl.emulator.stimulator import ChannelOutput
 from fesrl.plants.arm import ArmPlant
 from fesrl.plants.person import nominal_person, person_from_mapping
 from fesrl.plants.sensing import SensingSettings, efficacy_gain
-from fesrl.stim.current import REHASTIM1, REHASTIM2, CurrentCalibration, intensity_to_current_ma
-from fesrl.stim.emulator import ChannelOutput
+from fesrl.stim.current import REHASTIM1, REHASTIM2, CurrentRange, intensity_to_current_ma
 
 FESRL = shutil.which("fesrl") or str(Path(sys.executable).with_name("fesrl"))
-CALIBRATION = CurrentCalibration(10.0, 40.0, 300)
+CURRENT_RANGE = CurrentRange(10.0, 40.0, 300)
 STEP_S = PersonConfig().step_s
 
 
-def output_for(u: float, calibration: CurrentCalibration = CALIBRATION, device=REHASTIM1) -> ChannelOutput:
+def output_for(u: float, current_range: CurrentRange = CURRENT_RANGE, device=REHASTIM1) -> ChannelOutput:
     """What the device delivers after the client sent intensity ``u`` (the client's own mapping)."""
-    current = int(intensity_to_current_ma([u], [calibration], device)[0])
-    return ChannelOutput(1, current, calibration.pulse_width_us, 50.0, 1) if current else ChannelOutput(1)
+    current = int(intensity_to_current_ma([u], [current_range], device)[0])
+    return ChannelOutput(1, current, current_range.pulse_width_us, 50.0, 1) if current else ChannelOutput(1)
 
 
 def intensities(steps: int) -> np.ndarray:
@@ -52,7 +52,7 @@ def plant_angles(person, drive: np.ndarray) -> np.ndarray:
 
 def test_nominal_preset_arm_is_the_simulated_arm_fed_the_clients_intensity():
     u = intensities(750)
-    arm = EmulatedArm(PersonConfig(person="nominal"), CALIBRATION)
+    arm = EmulatedArm(PersonConfig(person="nominal"), CURRENT_RANGE)
     served = np.array([arm.step(output_for(x)) for x in u])
     np.testing.assert_allclose(served, plant_angles(nominal_person(), u), rtol=0, atol=1e-9)
     assert served.max() > served[0] + 20  # the staircase moves the arm
@@ -67,7 +67,7 @@ def test_population_person_arm_is_its_plant_behind_its_delay_and_efficacy_drift(
     assert person.name == "population-1000" and sensing.delay_s > 0.02 and sensing.angle_noise_deg > 0.5
     assert abs(sensing.gain_drift_per_min) > 0.005
     u = intensities(1500)
-    arm = EmulatedArm(config, CALIBRATION)
+    arm = EmulatedArm(config, CURRENT_RANGE)
     served, true = [], []
     for x in u:
         served.append(arm.step(output_for(x)))
@@ -98,21 +98,21 @@ def test_emulated_person_is_the_simulated_sessions_person():
 
 
 @pytest.mark.parametrize("device", [REHASTIM1, REHASTIM2])
-@pytest.mark.parametrize("calibration", [CALIBRATION, CurrentCalibration(8.0, 31.0, 200)])
-def test_intensity_from_output_inverts_the_clients_current_mapping(device, calibration):
-    span = calibration.current_max_ma - calibration.current_min_ma
+@pytest.mark.parametrize("current_range", [CURRENT_RANGE, CurrentRange(8.0, 31.0, 200)])
+def test_intensity_from_output_inverts_the_clients_current_mapping(device, current_range):
+    span = current_range.current_max_ma - current_range.current_min_ma
     resolution = device.current_step_ma / span
     for u in np.linspace(0.0, 1.0, 301):
-        back = intensity_from_output(output_for(u, calibration, device), calibration)
+        back = intensity_from_output(output_for(u, current_range, device), current_range)
         assert 0.0 <= back <= 1.0 and 0.0 <= u - back < resolution + 1e-12
     for k in range(0, int(span) + 1, device.current_step_ma):  # every current on the grid comes back exactly
-        back = intensity_from_output(output_for(k / span, calibration, device), calibration)
+        back = intensity_from_output(output_for(k / span, current_range, device), current_range)
         assert back == pytest.approx(k / span, abs=1e-12)
     # The same charge at another pulse width is the same intensity; inactive output is 0.
-    double = ChannelOutput(1, 12, 2 * CALIBRATION.pulse_width_us, 50.0, 1)
-    assert intensity_from_output(double, CALIBRATION) == pytest.approx((24 - 10) / 30)
-    assert intensity_from_output(ChannelOutput(1, 30, 300, 0.0, 0), CALIBRATION) == 0.0
-    assert intensity_from_output(ChannelOutput(1, 6, 20, 50.0, 1), CurrentCalibration(6, 6, 20)) == 1.0  # one current
+    double = ChannelOutput(1, 12, 2 * CURRENT_RANGE.pulse_width_us, 50.0, 1)
+    assert intensity_from_output(double, CURRENT_RANGE) == pytest.approx((24 - 10) / 30)
+    assert intensity_from_output(ChannelOutput(1, 30, 300, 0.0, 0), CURRENT_RANGE) == 0.0
+    assert intensity_from_output(ChannelOutput(1, 6, 20, 50.0, 1), CurrentRange(6, 6, 20)) == 1.0  # one current
 
 
 LEGACY_GOLDEN = {  # angles every 0.5 s of the schedule below, from person_plant + recruitment_drive before presets
@@ -211,10 +211,10 @@ def test_population_person_through_the_pty_moves_when_stimulated():
             time.sleep(0.02)
 
     config = PersonConfig(person="population", person_seed=1003)
-    with EmulatedPerson("rehastim1", config, calibration=CALIBRATION) as emulated:
+    with EmulatedPerson("rehastim1", config, current_range=CURRENT_RANGE) as emulated:
         rest = emulated.rest_angle_deg
         assert abs(emulated.angle_deg - rest) < 8  # noise of about 1 deg, no stimulation
-        with make_stimulator("rehastim1", port=emulated.stimulator_path, channels=(1,), calibrations=(CALIBRATION,),
+        with make_stimulator("rehastim1", port=emulated.stimulator_path, channels=(1,), current_ranges=(CURRENT_RANGE,),
                              timeout_s=0.5) as stim:  # fmt: skip
             stim.start()
             assert stim.set_intensity(np.array([0.7])).tolist() == [30]  # 10 + 0.7 * 30 = 31, 2 mA grid

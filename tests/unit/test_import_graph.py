@@ -98,9 +98,15 @@ LAYER_RULES = [
     ("fesrl.control", ("fesrl.control", "fesrl.envs", "fesrl.physiology", "fesrl.plants.base", "fesrl.stim",
                        "fesrl.measures", "fesrl.atomic_io", "fesrl.packaged_config")),
     ("fesrl.eval.metrics", ("fesrl.measures",)),
-    ("fesrl.eval.runs", ("fesrl.logging.run_record",)),
+    ("fesrl.eval.run_collection", ("fesrl.logging.run_record",)),
+    ("fesrl.envs", ("fesrl.envs", "fesrl.physiology", "fesrl.plants", "fesrl.stim", "fesrl.measures", "fesrl.atomic_io",
+                    "fesrl.packaged_config", "fesrl.sensors")),
+    ("fesrl.eval", ("fesrl.eval", "fesrl.measures", "fesrl.logging", "fesrl.atomic_io", "fesrl.packaged_config",
+                    "fesrl.envs", "fesrl.control", "fesrl.physiology", "fesrl.config", "fesrl.runs")),
 ]  # fmt: skip
-"""(package, the only ``fesrl`` modules its modules may import): the layer breaks that were fixed stay fixed."""
+"""(package, the only ``fesrl`` modules its modules may import): the layer breaks that were fixed stay fixed. The
+envs never run a controller (``fesrl.control``); the evaluation reads runs and never builds a plant or a person
+(``fesrl.plants``): what it compares with comes from the run's own files."""
 
 
 @pytest.mark.parametrize(("package", "allowed"), LAYER_RULES)
@@ -121,7 +127,7 @@ def test_the_pure_sensor_codecs_need_no_pyserial() -> None:
 
 
 def test_expand_sweep_is_the_basic_sweepers_product() -> None:
-    from fesrl.eval.runs import expand_sweep
+    from fesrl.eval.run_collection import expand_sweep
 
     assert expand_sweep(["seed=0,1", "controller=pid,sac_gru", "scenario=vertical"]) == [
         ["seed=0", "controller=pid", "scenario=vertical"], ["seed=0", "controller=sac_gru", "scenario=vertical"],

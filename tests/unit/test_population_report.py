@@ -20,8 +20,9 @@ from fesrl.eval.population import (
     role,
 )
 from fesrl.eval.population_report import identification_errors, population_section
-from fesrl.eval.runs import Evaluation, sac_label
+from fesrl.eval.run_collection import Evaluation, sac_label
 from fesrl.plants.person import person_from_mapping, preset_values
+from fesrl.session_devices import SIMULATED_PERSON_FILE, simulated_person_truth
 
 
 def config(person: str, command: str, kind: str, **controller: object) -> dict:
@@ -87,8 +88,10 @@ def test_identification_error_is_fitted_minus_the_drawn_persons_truth(tmp_path: 
     fit = {"recruitable_fraction": 0.5, "recruitment_threshold": 0.1, "rmse_deg": 2.0, "initial_rmse_deg": 9.0}
     (run_dir / "identification.json").write_text(json.dumps(fit))
     cfg = config("1003", "run", "sac")
-    [error] = identification_errors([evaluation(cfg, 1.0, run_dir=run_dir)])
+    assert identification_errors([evaluation(cfg, 1.0, run_dir=run_dir)]) == []  # no truth recorded: not compared
     truth = person_from_mapping(cfg["person"])
+    (run_dir / SIMULATED_PERSON_FILE).write_text(json.dumps(simulated_person_truth(truth)))
+    [error] = identification_errors([evaluation(cfg, 1.0, run_dir=run_dir)])
     assert error.person == "population-1003"
     assert error.fraction_error == pytest.approx(0.5 - truth.arm.reachable_fraction)
     assert error.threshold_error == pytest.approx(0.1 - truth.arm.recruitment.threshold)

@@ -11,7 +11,7 @@ import yaml
 
 from fesrl.cli import main
 from fesrl.eval.report import fmt_mean_std, fmt_p, write_report
-from fesrl.eval.runs import PID_SHIPPED, PID_TUNED, collect
+from fesrl.eval.run_collection import PID_SHIPPED, PID_TUNED, collect
 from fesrl.eval.stats import paired_test
 from fesrl.logging.mcap_log import EpisodeWriter
 

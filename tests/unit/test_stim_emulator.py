@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import pytest
 
+from fesrl.emulator.stimulator import ChannelOutput, ScienceMode1Device, ScienceMode2Device
 from fesrl.stim import sciencemode1 as sm1
 from fesrl.stim import sciencemode2 as sm2
-from fesrl.stim.emulator import ChannelOutput, ScienceMode1Device, ScienceMode2Device
 from fesrl.stim.sciencemode2_framing import STUFFED_BYTES, build_frame, crc8, stuff
 
 # ScienceMode 1 ------------------------------------------------------------------------------------------------------

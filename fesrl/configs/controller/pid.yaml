@@ -14,7 +14,7 @@ tune:
   episode_s: 90.0
   sigma0: 1.0               # initial step in log10-gain space
   workers: 2                # parallel evaluation processes
-  tv_weight: 0.0            # stimulation-change penalty on the fitness, in SAC's reward terms (fesrl.control.tuning);
+  tv_weight: 0.0            # stimulation-change penalty on the fitness, in SAC's reward terms (fesrl.control.pid_tuning);
                             # the PID's RMSE-vs-TV front sweeps it like scenario.env.stimulation_change_weight
   log10_gain_bounds: {low: -6.0, high: 1.0}
-  start_gains: null         # {kp, ki, kd} to start the search from; null: fesrl.control.tuning.START_GAINS
+  start_gains: null         # {kp, ki, kd} to start the search from; null: fesrl.control.pid_tuning.START_GAINS

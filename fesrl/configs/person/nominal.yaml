@@ -1,5 +1,5 @@
 # The calibrated simulated person (fesrl.plants.person.Person documents each field). The calibration targets, the
-# literature behind them and how each value below was chosen: docs/calibration.md; `python scripts/physiology_card.py`
+# literature behind them and how each value below was chosen: docs/simulated_person.md; `python scripts/physiology_card.py`
 # measures them. Override any value on the command line, e.g. person.fatigue.model=3cc or person.arm.reachable_fraction=0.25.
 name: nominal
 activation_time_constant_s: 0.26  # T_a of FES activation (cocofest veltink1992)

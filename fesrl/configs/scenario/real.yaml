@@ -17,14 +17,14 @@ loop_period_s: 0.02          # 50 Hz hardware loop on the monotonic clock: each 
 sensor:
   upper_arm_port: /dev/ttyUSB1   # BNO055 on the upper arm (UART, 115200 8N1)
   forearm_port: /dev/ttyUSB2     # BNO055 on the forearm
-  reference_angle_deg: 30.0  # goniometer reading of the relaxed arm, held still for the IMU calibration (deg)
+  reference_angle_deg: 30.0  # goniometer reading of the relaxed arm, held still for the IMU alignment (deg)
   axis: [0.0, 0.0, 1.0]      # elbow axis in the forearm sensor's frame (strap the sensor's z along the axis)
-  calibration_samples: 50    # static samples averaged for the IMU calibration
+  alignment_samples: 50    # static samples averaged for the IMU alignment
   rate_hz: 100.0             # background IMU reading rate (the BNO055 fuses at 100 Hz)
   max_sample_age_s: 0.1      # an angle older than this at a control tick stops stimulation (s)
   timeout_s: 0.03            # one sensor read must answer within this (s; a BNO055 answers in ~2 ms); a late one is
                              # retried, so at most half of max_sample_age_s: a retry fits before the angle is stale
-calibration:                 # open-loop staircase recorded for identification (normalised intensities)
+staircase:                   # open-loop staircase recorded for identification (normalised intensities)
   levels: [0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.4, 0.2, 0.0]
   hold_s: 3.0
   rest_s: 2.0

@@ -14,10 +14,10 @@ ack_timeout_s: 0.5           # each command's acknowledgement must arrive within
 max_intensity: 1.0           # safety gate: normalised ceiling per channel, in (0, 1]
 max_slew_per_s: 2.0          # safety gate: largest intensity change per s (null: none)
 max_session_s: 1800.0        # stimulation stops and the session ends after this long (s)
-emulator:                    # `fesrl emulate`: the emulated person behind this device (fesrl.emulate.PersonConfig)
+emulator:                    # `fesrl emulate`: the emulated person behind this device (fesrl.emulator.command.PersonConfig)
   person: null               # null: the legacy person below; or a person preset (nominal, population) with its
                              # recruitment over intensity (current_min_ma..current_max_ma at pulse_width_us) and
-                             # its sensing (IMU noise and drift, delay, efficacy drift; fesrl/emulate_person.py)
+                             # its sensing (IMU noise and drift, delay, efficacy drift; fesrl/emulator/person.py)
   person_seed: 1000          # person=population: person.seed of `person=population person.seed=K` (the same person)
   strength: 1.0              # legacy person (keep these four at their defaults with a preset person):
                              # x the nominal person's reachable fraction (person.arm.reachable_fraction)

@@ -1,5 +1,5 @@
 # Shipped gains: CMA-ES tuned on person=nominal with fatigue on by `fesrl run controller=pid scenario=cycling seed=0`
-# (the default tuning budget, from fesrl.control.tuning.START_GAINS), rounded to 4 digits; the README gives their test
+# (the default tuning budget, from fesrl.control.pid_tuning.START_GAINS), rounded to 4 digits; the README gives their test
 # RMSEs. fesrl.control.pid.shipped_gains reads this file for the Python API.
 shipped_gains: {kp: 0.002992, ki: 0.04025, kd: 8.609e-06}
 # The cadence ripples within each crank turn (the legs push in turn): 0.1 s keeps an unfiltered derivative from

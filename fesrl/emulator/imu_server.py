@@ -12,7 +12,7 @@ import socket
 import threading
 import tty
 
-from fesrl.sensors.emulated import Bno055Emulator
+from fesrl.emulator.imu import Bno055Emulator
 
 
 class _Server:

@@ -1,7 +1,7 @@
 """A preset person behind ``fesrl emulate`` (``stimulator.emulator.person=...``): which ``Person`` it is, how the
 device's current becomes that person's normalised intensity, and its sensing imperfections on the protocol path.
 
-Pure (no threads, no ptys, time passed in); ``fesrl.emulate.EmulatedArm`` steps it at the emulator's rate.
+Pure (no threads, no ptys, time passed in); ``fesrl.emulator.command.EmulatedArm`` steps it at the emulator's rate.
 
 - The person: ``person=<name> person.seed=K`` composes ``fesrl/configs/person/<name>.yaml``; ``served_person`` reads
   the same file (``preset_values``, its ``defaults`` merged) and draws through the same code
@@ -24,10 +24,10 @@ from collections import deque
 
 import numpy as np
 
+from fesrl.emulator.stimulator import ChannelOutput
 from fesrl.plants.person import Person, person_from_mapping, preset_values
 from fesrl.plants.sensing import Sensing, SensingSettings, efficacy_gain
-from fesrl.stim.current import CurrentCalibration
-from fesrl.stim.emulator import ChannelOutput
+from fesrl.stim.current import CurrentRange
 
 
 def check_person_seed(seed: object) -> int:
@@ -48,25 +48,26 @@ def served_person(name: str, seed: int) -> Person:
     return person_from_mapping(values)
 
 
-def intensity_from_output(output: ChannelOutput, calibration: CurrentCalibration) -> float:
+def intensity_from_output(output: ChannelOutput, current_range: CurrentRange) -> float:
     """The normalised intensity ``u`` in [0, 1] the client sent, from what the channel delivers (pure).
 
     The client sends ``current_min_ma + u * (current_max_ma - current_min_ma)`` mA (rounded down to the device's
-    step) at ``calibration.pulse_width_us``. A pulse of another width counts by its charge: ``current_ma *
-    pulse_width_us / calibration.pulse_width_us`` mA at the calibrated width (as ``fesrl.emulate.recruitment_drive``
-    does at its reference width). Inactive output: 0. Frequency is ignored (fused tetanus, 30-50 Hz).
+    step) at ``current_range.pulse_width_us``. A pulse of another width counts by its charge: ``current_ma *
+    pulse_width_us / current_range.pulse_width_us`` mA at the range's width (as
+    ``fesrl.emulator.command.recruitment_drive`` does at its reference width). Inactive output: 0. Frequency is
+    ignored (fused tetanus, 30-50 Hz).
 
     Args:
         output: the channel's output (current in mA, pulse width in us).
-        calibration: the client's calibration of this channel (mA, mA, us; ``pulse_width_us`` > 0).
+        current_range: the client's current range of this channel (mA, mA, us; ``pulse_width_us`` > 0).
     """
     if not output.active:
         return 0.0
-    current_ma = output.current_ma * output.pulse_width_us / calibration.pulse_width_us
-    span_ma = calibration.current_max_ma - calibration.current_min_ma
-    if span_ma <= 0.0:  # a one-current calibration: every non-zero intensity is that current
-        return 1.0 if current_ma >= calibration.current_min_ma else 0.0
-    return float(np.clip((current_ma - calibration.current_min_ma) / span_ma, 0.0, 1.0))
+    current_ma = output.current_ma * output.pulse_width_us / current_range.pulse_width_us
+    span_ma = current_range.current_max_ma - current_range.current_min_ma
+    if span_ma <= 0.0:  # a one-current range: every non-zero intensity is that current
+        return 1.0 if current_ma >= current_range.current_min_ma else 0.0
+    return float(np.clip((current_ma - current_range.current_min_ma) / span_ma, 0.0, 1.0))
 
 
 def delay_samples(delay_s: float, step_s: float) -> int:

@@ -212,7 +212,7 @@ def tune_pid(
 
     The budget, episode length, step size and bounds have no defaults here: the CLI's are ``controller.tune`` in
     ``fesrl/configs/controller/pid.yaml`` (``profile=paper``'s: ``pairings/controller_profile/pid_paper.yaml``), which
-    ``fesrl.runner.tuning.tune`` passes.
+    ``fesrl.runner.tune_run.tune`` passes.
 
     Args:
         scenario: ``vertical``, ``horizontal`` or ``cycling``.

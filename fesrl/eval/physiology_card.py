@@ -1,4 +1,4 @@
-"""Measurements of a simulated person against the calibration targets (``docs/calibration.md``).
+"""Measurements of a simulated person against the calibration targets (``docs/simulated_person.md``).
 
 Each function runs the real env (MuJoCo, the person's physiology) open loop and returns plain numbers; the
 calibration tests and ``scripts/physiology_card.py`` share them, so the card shows what the tests check.

@@ -1,4 +1,4 @@
-"""CMA-ES over the PID gains (``fesrl.control.tuning``), the tuned gains saved and their episodes logged."""
+"""CMA-ES over the PID gains (``fesrl.control.pid_tuning``), the tuned gains saved and their episodes logged."""
 
 from __future__ import annotations
 
@@ -19,7 +19,7 @@ def tune(cfg: DictConfig, run_dir: Path, env_overrides: dict[str, Any] | None = 
 
     ``env_overrides`` are ``make_env`` keyword arguments on top of the config's (an identified person's arm).
     """
-    from fesrl.control.tuning import training_episode_options, tune_pid
+    from fesrl.control.pid_tuning import training_episode_options, tune_pid
 
     tune = cfg.controller.tune
     start = tune.start_gains  # null: tuning.START_GAINS, independent of the shipped gains (reproducible)

@@ -8,7 +8,7 @@ and error statuses for bad start bytes, lengths, addresses and read-only writes.
 Feeding from a simulated arm: the servers call ``orientation_fn`` from their own threads, so it must be cheap and
 thread-safe. ``ArmPose`` is such a source: the simulation thread sets ``pose.angle_deg``; the two emulators read
 ``pose.upper_orientation`` and ``pose.forearm_orientation``. ``PtyBno055Server(Bno055Emulator(fn))``
-(``fesrl.sensors.emulated_servers``) then serves one sensor on ``.device_path``, which ``Bno055`` opens like a
+(``fesrl.emulator.imu_server``) then serves one sensor on ``.device_path``, which ``Bno055`` opens like a
 USB-serial adapter.
 """
 

@@ -6,13 +6,13 @@ hardware at the byte level: ``fesrl train scenario=real`` runs against it unchan
 
 The person (``PersonConfig``) is either a preset of the ``person`` group (``person="population", person_seed=K``:
 the same person K as ``scenario=real stimulator=sim person=population person.seed=K``, with its sensing
-imperfections; ``fesrl.emulate_person``), or, with ``person=None``, the legacy emulated person: the nominal one with
+imperfections; ``fesrl.emulator.person``), or, with ``person=None``, the legacy emulated person: the nominal one with
 its strength, motor threshold, saturation current and fatigue rate changed, so identification has something to
 find. How current becomes recruitment for the legacy person (an assumption, stated so it can be questioned):
 recruitment grows linearly with pulse charge ``current * pulse_width`` between the person's threshold and
 saturation charges, measured at ``reference_pulse_width_us``; the pulse frequency does not change force (the arm is
 stimulated at fused-tetanus rates, 30-50 Hz). A preset person instead gets back the client's normalised intensity
-(``fesrl.emulate_person.intensity_from_output``) and applies its own recruitment curve to it.
+(``fesrl.emulator.person.intensity_from_output``) and applies its own recruitment curve to it.
 """
 
 from __future__ import annotations
@@ -27,23 +27,23 @@ from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
-from fesrl.emulate_person import ServedImperfections, check_person_seed, intensity_from_output, served_person
+from fesrl.emulator.imu import ArmPose, Bno055Emulator
+from fesrl.emulator.imu_server import PtyBno055Server
+from fesrl.emulator.person import ServedImperfections, check_person_seed, intensity_from_output, served_person
+from fesrl.emulator.stimulator import ChannelOutput, PtyDeviceServer, ScienceMode1Device, ScienceMode2Device
 from fesrl.physiology.recruitment import Recruitment
 from fesrl.plants.arm import ArmPlant
 from fesrl.plants.person import Person, nominal_person
 from fesrl.plants.realtime import FixedRateClock
 from fesrl.sensors.elbow_angle import quat_from_axis_angle
-from fesrl.sensors.emulated import ArmPose, Bno055Emulator
-from fesrl.sensors.emulated_servers import PtyBno055Server
-from fesrl.stim.current import CurrentCalibration
-from fesrl.stim.emulator import ChannelOutput, PtyDeviceServer, ScienceMode1Device, ScienceMode2Device
+from fesrl.stim.current import CurrentRange
 
 PROTOCOLS = ("rehastim1", "rehastim2")
 ARM_TIMESTEP_S = 0.002
 """MuJoCo timestep of ``myoelbow_1dof6muscles`` as shipped, in s."""
 LEGACY_FIELDS = ("strength", "threshold_ma", "saturation_ma", "fatigue_rate")
 """The legacy emulated person's numbers: left at their defaults when a preset ``person`` is served."""
-DEFAULT_CALIBRATION = CurrentCalibration(10.0, 40.0, 300)
+DEFAULT_CURRENT_RANGE = CurrentRange(10.0, 40.0, 300)
 """``_rehastim_base.yaml``'s ``current_min_ma``, ``current_max_ma`` (mA) and ``pulse_width_us`` (us)."""
 
 
@@ -146,18 +146,18 @@ class EmulatedArm:
 
     A preset person is ``ArmPlant("vertical", person)`` (as the simulated session's ``SimulatedPerson``) fed the
     client's intensity (``intensity_from_output``) through the person's delay and efficacy drift; the angle served
-    carries its IMU noise and bias (``fesrl.emulate_person``). The legacy person: ``person_plant`` fed
+    carries its IMU noise and bias (``fesrl.emulator.person``). The legacy person: ``person_plant`` fed
     ``recruitment_drive``, the angle served as it is.
 
     Args:
         config: the person.
-        calibration: the client's calibration of ``config.channel`` (mA, mA, us), inverted for a preset person.
+        current_range: the client's current range of ``config.channel`` (mA, mA, us), inverted for a preset person.
     """
 
-    def __init__(self, config: PersonConfig, calibration: CurrentCalibration = DEFAULT_CALIBRATION) -> None:
-        if not calibration.pulse_width_us > 0:
-            raise ValueError(f"pulse_width_us must be > 0, got {calibration.pulse_width_us}")
-        self.config, self.calibration = config, calibration
+    def __init__(self, config: PersonConfig, current_range: CurrentRange = DEFAULT_CURRENT_RANGE) -> None:
+        if not current_range.pulse_width_us > 0:
+            raise ValueError(f"pulse_width_us must be > 0, got {current_range.pulse_width_us}")
+        self.config, self.current_range = config, current_range
         self.person = config.served()
         if self.person is None:
             self.plant, self.imperfections = person_plant(config), None
@@ -179,7 +179,7 @@ class EmulatedArm:
             self.drive = recruitment_drive(output, self.config)
         else:
             since_s = None if self.first_on_s is None else self.time_s - self.first_on_s
-            self.drive = self.imperfections.deliver(intensity_from_output(output, self.calibration), since_s)
+            self.drive = self.imperfections.deliver(intensity_from_output(output, self.current_range), since_s)
         self.true_angle_deg = float(self.plant.apply(np.array([self.drive]), self.config.step_s).values[0])
         self.time_s += self.config.step_s
         if self.imperfections is None:
@@ -194,7 +194,7 @@ class EmulatedPerson:
         protocol: ``rehastim1`` (ScienceMode 1) or ``rehastim2`` (ScienceMode 2, with its 1200 ms watchdog).
         person: the volunteer.
         on_event: called with one line of text for every stimulation on/off change (from the simulation thread).
-        calibration: the client's calibration of ``person.channel`` (``stimulator.current_min_ma``,
+        current_range: the client's current range of ``person.channel`` (``stimulator.current_min_ma``,
             ``current_max_ma``, ``pulse_width_us``), which a preset person's emulator inverts.
 
     Attributes:
@@ -207,13 +207,13 @@ class EmulatedPerson:
         protocol: str,
         person: PersonConfig | None = None,
         on_event: Callable[[str], None] | None = None,
-        calibration: CurrentCalibration = DEFAULT_CALIBRATION,
+        current_range: CurrentRange = DEFAULT_CURRENT_RANGE,
     ) -> None:
         if protocol not in PROTOCOLS:
             raise ValueError(f"unknown protocol {protocol!r}; choose one of {', '.join(PROTOCOLS)}")
         self.person = person or PersonConfig()
         self.on_event = on_event
-        self.arm = EmulatedArm(self.person, calibration)
+        self.arm = EmulatedArm(self.person, current_range)
         self.plant = self.arm.plant
         self.rest_angle_deg = self.arm.rest_angle_deg
         tilt = quat_from_axis_angle((1.0, 0.0, 0.0), math.radians(self.person.upper_arm_tilt_deg))
@@ -298,7 +298,7 @@ def serve(
     protocol: str,
     person: PersonConfig,
     duration_s: float | None = None,
-    calibration: CurrentCalibration = DEFAULT_CALIBRATION,
+    current_range: CurrentRange = DEFAULT_CURRENT_RANGE,
 ) -> None:
     """``fesrl emulate``: print the device paths (the stimulator's alone on the first line), run until stopped.
 
@@ -308,8 +308,8 @@ def serve(
     def say(line: str) -> None:
         print(line, flush=True)
 
-    with EmulatedPerson(protocol, person, on_event=say, calibration=calibration) as emulated:
-        c = calibration
+    with EmulatedPerson(protocol, person, on_event=say, current_range=current_range) as emulated:
+        c = current_range
         say(emulated.stimulator_path)
         say(f"imu upper_arm {emulated.upper_arm_path} forearm {emulated.forearm_path}")
         mapping = "" if person.person is None else (

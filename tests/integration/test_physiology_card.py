@@ -1,4 +1,4 @@
-"""The nominal simulated person meets the calibration targets of docs/calibration.md (real MuJoCo, open loop)."""
+"""The nominal simulated person meets the calibration targets of docs/simulated_person.md (real MuJoCo, open loop)."""
 
 from __future__ import annotations
 
@@ -11,7 +11,9 @@ from omegaconf import OmegaConf
 
 import fesrl
 from fesrl.control.pid import PidController, shipped_gains
-from fesrl.envs.calibration import (
+from fesrl.envs.scenarios import make_env
+from fesrl.envs.trajectories import test_trajectory
+from fesrl.eval.physiology_card import (
     channel_action,
     end_of_test_fitness,
     fatigue_course,
@@ -20,8 +22,6 @@ from fesrl.envs.calibration import (
     rest_angle_deg,
     steady_curve,
 )
-from fesrl.envs.scenarios import make_env
-from fesrl.envs.trajectories import test_trajectory
 from fesrl.plants.person import nominal_person, person_from_mapping, person_preset
 
 CONFIGS = Path(fesrl.__file__).parent / "configs"
