@@ -9,7 +9,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 
 from fesrl.config import ConfigError, check_pid, check_sac, require_file
 from fesrl.control.base import Controller
@@ -51,7 +51,13 @@ class ControllerKind:
 def _check_sac(cfg: DictConfig) -> None:
     check_sac(cfg)
     sac_config(cfg)
-    path = require_file(cfg, "controller.checkpoint", optional=cfg.command != "eval")
+    if cfg.command == "eval" and OmegaConf.select(cfg, "controller.checkpoint") is None:
+        raise ConfigError(
+            f"fesrl eval controller={cfg.controller.name} needs a trained checkpoint: train one with `fesrl train "
+            f"controller={cfg.controller.name}` (or `fesrl run`) and pass controller.checkpoint=<run dir>/checkpoints/"
+            "latest.pt, or evaluate the PID: controller=pid"
+        )
+    path = require_file(cfg, "controller.checkpoint")
     if path is not None:
         check_checkpoint(cfg, path, f"controller.checkpoint={path}")
 

@@ -7,6 +7,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 SCRIPTS = Path(__file__).resolve().parents[2] / "scripts"
 
 
@@ -22,8 +24,10 @@ def test_bench_sim_smoke(tmp_path: Path) -> None:
     assert result.returncode == 0, result.stderr
     data = json.loads(out.read_text())
     assert set(data) == {"vertical", "cycling"}
-    for row in data.values():
-        assert row["realtime_factor"] > 0 and row["overhead_vs_mujoco"] > 0
+    for row in data.values():  # the rows describe the scenario that ran (no timing bound: a smoke test)
+        assert 0 < row["realtime_factor"] < row["mujoco_realtime_factor"] * 10, row  # bare MuJoCo is not 10x slower
+        assert row["control_period_s"] / row["timestep_s"] == pytest.approx(round(row["control_period_s"] /
+                                                                                row["timestep_s"]))  # whole steps
     assert "realtime x" in result.stdout
 
 
@@ -50,7 +54,8 @@ def test_bench_realtime_smoke(tmp_path: Path) -> None:
                         cwd=tmp_path)  # fmt: skip
     assert result.returncode == 0, result.stderr
     row = json.loads(out.read_text())["rehastim1/held"]
-    assert row["ticks"] == 50 and row["jitter_p99_ms"] >= 0 and row["busy_p50_ms"] > 0
+    assert row["ticks"] == 50 and row["jitter_p50_ms"] <= row["jitter_p99_ms"] <= row["jitter_max_ms"]
+    assert 0 < row["busy_p50_ms"] <= row["busy_p99_ms"]
     assert row["collector"] == "held" and row["gc_collections"] == 0 and not row["stopped"]
     assert row["angle_gap_max_ms"] > 0  # the reader's diagnostics reach the result
     assert "target p99" in result.stdout

@@ -193,8 +193,21 @@ def sweep_cases() -> list[tuple[list[str], str]]:
 CASES = [*numeric_cases(), *pid_cases(), *group_cases(), *file_cases(), *real_cases(), *sweep_cases()]
 
 
-def test_the_table_is_large_enough() -> None:
-    assert len(CASES) >= 150, len(CASES)
+GROUPS = ("scenario", "controller", "stimulator", "person", "profile", "task")
+
+
+def test_every_bad_value_names_a_key_the_config_has() -> None:
+    """A renamed key would turn its cases into "no such key" refusals that no longer test the value's check."""
+    from hydra import compose, initialize_config_module
+    from omegaconf import OmegaConf
+
+    configs: dict[tuple[str, ...], object] = {}
+    with initialize_config_module(config_module="fesrl.configs", version_base="1.3"):
+        for overrides, _ in [*numeric_cases(), *pid_cases()]:
+            groups = tuple(o for o in overrides if o.partition("=")[0] in GROUPS)
+            [key] = [o.partition("=")[0] for o in overrides if o not in groups]
+            cfg = configs[groups] = configs.get(groups) or compose("config", list(groups))
+            assert OmegaConf.select(cfg, key.lstrip("+"), default="<missing>") != "<missing>", overrides
 
 
 @pytest.fixture(scope="module")

@@ -128,7 +128,9 @@ def test_a_whole_session_calibrates_identifies_finetunes_and_evaluates(protocol,
     assert metrics["train"]["phases"] == {"pretrain": 2, "finetune": 2}
     assert [row["episode"] for row in metrics["train"]["history"]] == [0, 1, 2, 3]
     assert metrics["eval"]["trajectory"]["rmse"] < 40.0
-    assert metrics["timing"]["ticks"] > 0 and metrics["eval_timing"]["jitter_p99_ms"] >= 0  # bounds: bench_realtime
+    timing = metrics["eval_timing"]  # its bounds are bench_realtime's; here: the record describes the loop that ran
+    assert metrics["timing"]["ticks"] > 0
+    assert timing["jitter_p50_ms"] <= timing["jitter_p99_ms"] <= timing["jitter_max_ms"]
     assert json.loads((run_dir / "imu_alignment.json").read_text())["reference_angle_deg"] > 0
     calibration = read_episode(run_dir / "episodes" / "staircase.mcap")
     assert calibration.complete and calibration.current_ma is not None

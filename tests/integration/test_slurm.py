@@ -1,8 +1,8 @@
-"""Sweeps through a real SLURM: ``hydra/launcher=submitit_slurm`` against a one-node slurmctld/slurmd on this machine.
+"""Sweeps through a real SLURM: ``hydra/launcher=submitit_slurm`` against a running cluster with partition ``debug``.
 
-``scripts/slurm_cluster.sh start`` brings the cluster up (as root with apt: it installs Debian's slurm-wlm and munge;
-see docs/reference/slurm.md); where it cannot, the tests skip with its one-line reason. Part of the default
-``python -m pytest`` run, so CI on a root machine with apt runs them (about a minute once SLURM is installed).
+The tests never install or start anything: they run when ``scripts/slurm_cluster.sh status`` finds the partition
+answering, and skip with one line otherwise. ``scripts/slurm_cluster.sh start`` brings a one-node cluster up (as root
+with apt; docs/reference/slurm.md); ``.ci/run`` starts it before the test command, so CI runs these (about a minute).
 """
 
 from __future__ import annotations
@@ -14,7 +14,6 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -41,19 +40,13 @@ def cluster(command: str) -> subprocess.CompletedProcess[str]:
 
 
 @pytest.fixture(scope="module")
-def slurm() -> Iterator[None]:
-    """A running one-node cluster with partition ``debug``; stopped afterwards if this fixture started it."""
+def slurm() -> None:
+    """A SLURM cluster that answers with partition ``debug``; the tests skip with one line where none does."""
     pytest.importorskip("hydra_plugins.hydra_submitit_launcher", reason="the sweep extra is not installed")
     if not sys.platform.startswith("linux") or shutil.which("bash") is None:
         pytest.skip("SLURM test cluster: needs Linux and bash")
-    was_up = cluster("status").returncode == 0
-    started = cluster("start")
-    if started.returncode != 0:
-        lines = (started.stderr or started.stdout).strip().splitlines() or ["no output"]
-        pytest.skip(f"SLURM test cluster cannot be started: {lines[-1]}")
-    yield
-    if not was_up:
-        cluster("stop")
+    if cluster("status").returncode != 0:
+        pytest.skip("no SLURM cluster answers (partition debug); start one with: scripts/slurm_cluster.sh start")
 
 
 def slurm_jobs(sweep: Path) -> list[str]:

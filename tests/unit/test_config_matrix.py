@@ -12,6 +12,7 @@ from importlib import resources
 
 import pytest
 from hydra import compose, initialize_config_module
+from hydra.core.global_hydra import GlobalHydra
 from omegaconf import DictConfig
 
 from fesrl.config import ConfigError
@@ -48,7 +49,11 @@ def test_the_matrix_covers_every_shipped_choice() -> None:
     assert {"pid", "sac_gru", "sac_mlp"} <= set(OPTIONS["controller"])
     assert {"sim", "rehastim1", "rehastim2"} <= set(OPTIONS["stimulator"])
     assert {"quick", "paper"} <= set(OPTIONS["profile"])
-    assert len(MATRIX) == len(OPTIONS["scenario"]) * len(OPTIONS["controller"]) * 3 * len(OPTIONS["profile"])
+    with initialize_config_module(config_module="fesrl.configs", version_base="1.3"):
+        loader = GlobalHydra.instance().config_loader()
+        for group in GROUPS:  # what Hydra itself offers as choices, less the shared bases, is what the matrix runs
+            hydra_choices = {o for o in loader.get_group_options(group) if not o.startswith("_")}
+            assert hydra_choices == set(OPTIONS[group]), group
 
 
 @pytest.mark.parametrize(("scenario", "controller", "stimulator", "profile"), MATRIX)
@@ -74,8 +79,8 @@ def test_every_combination_composes_and_is_checked(scenario: str, controller: st
 @pytest.mark.parametrize(
     ("overrides", "refusal"),
     [
-        (["command=eval", "controller=sac_gru"], "controller.checkpoint=None must be a file path"),
-        (["command=eval", "controller=sac_mlp", "scenario=cycling"], "controller.checkpoint=None must be a file path"),
+        (["command=eval", "controller=sac_gru"], "fesrl eval controller=sac_gru needs a trained checkpoint"),
+        (["command=eval", "controller=sac_mlp", "scenario=cycling"], "fesrl eval controller=sac_mlp needs a trained"),
         (["command=tune", "controller=pid", "scenario=real", "stimulator=rehastim2"], "scenario=real: `fesrl train"),
         (["command=tune", "controller=pid", "controller.tune.tv_weight=-1"], "controller.tune.tv_weight=-1"),
     ],

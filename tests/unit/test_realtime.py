@@ -62,7 +62,7 @@ def test_real_clock_keeps_period_within_a_few_ms():
     elapsed = time.monotonic() - t0
     assert elapsed == pytest.approx(0.2, abs=0.05)
     stats = clock.stats()
-    assert stats.ticks == 20 and stats.p50_ms >= 0.0
+    assert stats.ticks == 20 and stats.p50_ms <= stats.p99_ms <= stats.max_ms and stats.period_s == 0.01
 
 
 def test_jitter_stats_percentiles():

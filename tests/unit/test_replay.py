@@ -49,10 +49,13 @@ def test_hindsight_copies_target_the_reached_value_with_recomputed_reward(spec: 
     )
     # Hindsight rows: target := tracked value of s[t+1], reward from the same reward_terms the env uses.
     np.testing.assert_array_equal(flat.targets[her], tracked_next)
-    expected = reward_terms(tracked_next, flat.targets[her], actions, spec)["total"]
-    np.testing.assert_allclose(flat.rewards[her], expected, rtol=1e-6)
-    # ... which leaves only the stimulation cost: the copy reached its target exactly.
-    np.testing.assert_allclose(flat.rewards[her], reward_terms(0.0, 0.0, actions, spec)["stimulation"], rtol=1e-6)
+    # The copy reached its target exactly, so its reward is the stimulation cost alone, written out here by hand
+    # (tasks.reward_terms: -mean over channels of a, or of a^2 with the "square" cost; no change term in these specs).
+    assert spec.change_weight == 0.0
+    a = actions.astype(np.float64)
+    cost = (a * a if spec.stimulation_cost == "square" else a).mean(axis=-1)
+    np.testing.assert_allclose(flat.rewards[her], -cost, rtol=1e-6)
+    assert not np.allclose(flat.rewards[real], -cost)  # the real rows' targets were missed: they carry tracking error
     np.testing.assert_array_equal(flat.actions[her], actions)
     np.testing.assert_array_equal(flat.reps[her], flat.reps[real])
     np.testing.assert_array_equal(flat.next_reps[her], flat.next_reps[real])
