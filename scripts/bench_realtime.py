@@ -14,11 +14,17 @@ one control step's work (act, stimulator update with its ack, sensor check, logg
 period, and the load average after the run (this machine is shared: other jobs delay the emulator's and the IMU
 reader's threads, and with more runnable jobs than cores an angle can age past the 0.1 s limit, which ends the run as
 it should).
+
+``--live off on`` runs each case without and with the live view (``fesrl.live``), a viewer connected over the
+WebSocket and subscribed to every topic (reading in its own thread, as the Foxglove app would), and prints the ratio
+on/off of p99 jitter and of the oldest angle (issue 25: the view must not delay the loop).
 """
 
 from __future__ import annotations
 
 import argparse
+import asyncio
+import contextlib
 import json
 import os
 import subprocess
@@ -66,8 +72,64 @@ class ObservedCollector(CollectorHold):
         self.pauses.remove()
 
 
+class Viewer(threading.Thread):
+    """A WebSocket client on the live view that subscribes to every advertised channel and reads all it gets."""
+
+    def __init__(self, port: int) -> None:
+        super().__init__(daemon=True)
+        self.port, self.frames, self.stop = port, 0, threading.Event()
+
+    def run(self) -> None:
+        asyncio.run(self._read())
+
+    async def _read(self) -> None:
+        import websockets
+
+        from fesrl.live.server import SUBPROTOCOL
+
+        async with websockets.connect(f"ws://127.0.0.1:{self.port}", subprotocols=[SUBPROTOCOL]) as ws:
+            subscribed: set[int] = set()
+            while not self.stop.is_set():
+                try:
+                    frame = await asyncio.wait_for(ws.recv(), 0.5)
+                except TimeoutError:
+                    continue
+                if isinstance(frame, bytes):
+                    self.frames += 1
+                    continue
+                message = json.loads(frame)
+                if message.get("op") == "advertise":
+                    new = [c["id"] for c in message["channels"] if c["id"] not in subscribed]
+                    subscribed.update(new)
+                    await ws.send(json.dumps({"op": "subscribe",
+                                              "subscriptions": [{"id": i, "channelId": i} for i in new]}))
+
+
+@contextlib.contextmanager
+def live_view(on: bool):  # type: ignore[no-untyped-def]
+    """The live view installed with a connected viewer (``on``), else nothing; yields the viewer or None."""
+    if not on:
+        yield None
+        return
+    from fesrl import live
+    from fesrl.live.server import LiveView
+
+    view = LiveView.start(port=0)
+    live.install(view)
+    viewer = Viewer(view.port)
+    viewer.start()
+    try:
+        yield viewer
+    finally:
+        live.install(None)
+        viewer.stop.set()
+        viewer.join(timeout=5)
+        view.close()
+
+
 def bench(
-    protocol: str, duration_s: float, max_sample_age_s: float, overrides: list[str], collector: str = "held"
+    protocol: str, duration_s: float, max_sample_age_s: float, overrides: list[str], collector: str = "held",
+    live_on: bool = False,
 ) -> dict[str, float]:
     from fesrl.control.pid import PidController
     from fesrl.plants.hardware import HardwareError
@@ -75,10 +137,10 @@ def bench(
     from fesrl.runner.episodes import logged_episode
     from fesrl.session_devices import hardware_plant
 
-    emulator, overrides = start_emulator(protocol)
+    emulator, device_overrides = start_emulator(protocol)
     try:
         with initialize_config_module(config_module="fesrl.configs", version_base="1.3"):
-            cfg = compose("config", [*overrides, "scenario=real", f"stimulator={protocol}", "controller=pid",
+            cfg = compose("config", [*device_overrides, "scenario=real", f"stimulator={protocol}", "controller=pid",
                                      "command=eval", "progress=false",
                                      f"scenario.sensor.max_sample_age_s={max_sample_age_s}", *overrides])  # fmt: skip
         with tempfile.TemporaryDirectory() as run_dir, hardware_plant(cfg, Path(run_dir)) as plant:
@@ -87,9 +149,12 @@ def bench(
             env = real_env(cfg, plant)
             controller = PidController("vertical", dt_s=env.dt)
             stopped, rmse = "", float("nan")
+            frames = 0
             try:  # logged to MCAP as a session's episode is
-                episode = logged_episode(env, controller, Path(run_dir) / "bench.mcap", {"bench": protocol},
-                                         options={"trajectory": sine_trajectory(duration_s)})  # fmt: skip
+                with live_view(live_on) as viewer:
+                    episode = logged_episode(env, controller, Path(run_dir) / "bench.mcap", {"bench": protocol},
+                                             options={"trajectory": sine_trajectory(duration_s)})  # fmt: skip
+                    frames = 0 if viewer is None else viewer.frames
                 rmse = float(episode.rmse)
             except HardwareError as error:  # a stale angle ends the run as it would end a session
                 stopped = f"{plant.clock.elapsed_s():.1f} s in: {error}"
@@ -99,6 +164,8 @@ def bench(
             **stats.as_dict(),
             **sensing,
             "collector": collector,
+            "live_view": "on" if live_on else "off",
+            "viewer_frames": frames,
             "stopped": stopped,
             "tracking_rmse_deg": rmse,
             "duration_s": duration_s,
@@ -119,11 +186,14 @@ def main() -> None:
     parser.add_argument("--collector", nargs="+", choices=["held", "default"], default=["held"],
                         help="held: the plant's (no automatic collection during an episode); default: Python's, "
                         "observed (the comparison that shows what a full collection costs the loop)")
+    parser.add_argument("--live", nargs="+", choices=["off", "on"], default=["off"],
+                        help="run without and/or with the live view and a connected viewer (ratio on/off printed)")
     parser.add_argument("--out", type=Path, default=Path("bench_realtime.json"))
     parser.add_argument("overrides", nargs="*", help="config overrides, e.g. scenario.sensor.timeout_s=0.05")
     args = parser.parse_args()
-    results = {f"{p}/{c}": bench(p, args.duration_s, args.max_sample_age_s, args.overrides, c)
-               for p in args.protocols for c in args.collector}  # fmt: skip
+    results = {f"{p}/{c}" + ("/live" if v == "on" else ""):
+               bench(p, args.duration_s, args.max_sample_age_s, args.overrides, c, v == "on")
+               for p in args.protocols for c in args.collector for v in args.live}  # fmt: skip
     print(f"{'protocol/collector':<20}{'ticks':>7}{'overruns':>10}{'p50 ms':>9}{'p99 ms':>9}{'max ms':>9}"
           f"{'work p50':>10}{'work p99':>10}{'age max':>9}{'timeouts':>10}{'gc runs':>9}{'gc max':>8}"
           f"  target p99 <= {TARGET_P99_JITTER_MS} ms")  # fmt: skip
@@ -135,6 +205,13 @@ def main() -> None:
               f"{r['gc_pause_max_ms']:>8.1f}  {verdict}")
         if r["stopped"]:
             print(f"  {name} stopped {r['stopped']}")
+    for name, r in list(results.items()):
+        on = results.get(f"{name}/live")
+        if on is not None:
+            ratio = {k: on[k] / r[k] if r[k] else float("nan") for k in ("jitter_p99_ms", "angle_age_max_ms")}
+            results[f"{name}/live_ratio"] = ratio
+            print(f"{name}: live view on/off, p99 jitter x{ratio['jitter_p99_ms']:.2f}, oldest angle "
+                  f"x{ratio['angle_age_max_ms']:.2f} ({on['viewer_frames']} frames to the viewer)")
     args.out.write_text(json.dumps(results, indent=2) + "\n")
 
 

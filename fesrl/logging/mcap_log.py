@@ -25,7 +25,7 @@ import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 from mcap.writer import CompressionType, Writer
@@ -85,6 +85,14 @@ class _Layout:
         }
 
 
+class LiveSink(Protocol):
+    """What ``EpisodeWriter`` tees its log to (``fesrl.live.LiveView``); both calls must return at once."""
+
+    def register(self, topic: str, schema_name: str, schema: bytes) -> None: ...
+
+    def publish(self, topic: str, log_time_ns: int, data: bytes) -> None: ...
+
+
 def _floats(values: Sequence[float] | np.ndarray) -> list[float]:
     return [float(v) for v in values]
 
@@ -100,6 +108,8 @@ class EpisodeWriter:
         chunk_size_bytes: Uncompressed size (bytes) at which mcap closes a chunk regardless of age.
         compression: Chunk compression, ``"zstd"``, ``"lz4"`` or ``"none"``.
         clock: Wall-clock source in seconds (injectable for tests).
+        tee: Also hands every schema and message to this sink (the live view, ``fesrl.live.LiveView``): the same
+            JSON bytes, log time in ns; the file is written as without it.
     """
 
     def __init__(
@@ -111,7 +121,9 @@ class EpisodeWriter:
         chunk_size_bytes: int = DEFAULT_CHUNK_SIZE_BYTES,
         compression: str = "zstd",
         clock: Callable[[], float] = time.monotonic,
+        tee: LiveSink | None = None,
     ) -> None:
+        self._tee = tee
         if compression not in _COMPRESSIONS:
             raise ValueError(f"compression must be one of {sorted(_COMPRESSIONS)}, got {compression!r}")
         if not max_chunk_age_s > 0:
@@ -157,6 +169,8 @@ class EpisodeWriter:
         name = "fesrl." + topic.rsplit("/", 1)[-1]
         schema_id = self._writer.register_schema(name=name, encoding="jsonschema", data=schema)
         self._channel_ids[topic] = self._writer.register_channel(topic, "json", schema_id)
+        if self._tee is not None:
+            self._tee.register(topic, name, schema)
 
     def _check_layout(self, layout: _Layout) -> None:
         if self._layout is None:
@@ -172,6 +186,8 @@ class EpisodeWriter:
         t_ns = round(time_s * NS_PER_S)
         data = json.dumps({"time_s": float(time_s), **message}).encode()
         self._writer.add_message(self._channel_ids[topic], t_ns, data, t_ns, sequence)
+        if self._tee is not None:
+            self._tee.publish(topic, t_ns, data)
 
     def write_step(
         self,

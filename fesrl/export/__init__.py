@@ -1,0 +1,1 @@
+"""``fesrl export``: runs' episode logs as tidy CSV, Parquet or MATLAB tables with their metadata."""
