@@ -4,7 +4,9 @@ For every person preset (``fesrl/configs/person/*.yaml``) and scenario: the rest
 the steady angle against constant intensity, the time constant stimulation takes to halve the stimulated muscles'
 force (Riener and 3CC-r) and how much rest gives back, whether each test's highest target stays reachable at the
 fatigue the shipped PID ends it with, and cycling's sustained cadence. Prints a table, writes
-``physiology_card.json`` and ``physiology_card.png``/``.svg`` into ``--out``.
+``physiology_card.json`` and ``physiology_card.png``/``.svg`` into ``--out``. Exit code 1 only when a calibrated
+preset (``CALIBRATED_PRESETS``) misses a target; a drawn person outside a target, or a test it cannot reach, is
+reported as a fact about that person.
 
     python scripts/physiology_card.py [--out docs/figures] [--preset nominal ...]
 """
@@ -44,6 +46,10 @@ TESTS = (("vertical", "ramp"), ("vertical", "square_70_20"), ("horizontal", "hor
 REST_STARTS_DEG = (0.0, 20.0, 60.0, 110.0)
 INTENSITIES = np.linspace(0.0, 1.0, 11)
 FATIGUE_MODELS = ("riener", "3cc")
+CALIBRATED_PRESETS = ("nominal",)
+"""Presets calibrated to the targets (docs/simulated_person.md): the card fails (exit 1) when one of them misses one.
+The others are drawn persons (``population``): where they fall outside a target, or a test trajectory is out of
+their reach, that is a fact about the person, reported, not a failure of the card."""
 
 
 @dataclass
@@ -56,6 +62,8 @@ class Row:
     bound: str
     value: float
     passed: bool
+    feasibility: bool = False
+    """A test trajectory's reachability: a fact about this person (reported), not a target the card requires."""
 
 
 def preset_names() -> list[str]:
@@ -72,8 +80,8 @@ def measure(preset: str) -> tuple[list[Row], dict]:
     rows: list[Row] = []
     curves: dict = {"rest": {}, "steady": {}, "force": {}}
 
-    def add(scenario: str, target: str, bound: str, value: float, passed: bool) -> None:
-        rows.append(Row(preset, scenario, target, bound, float(value), bool(passed)))
+    def add(scenario: str, target: str, bound: str, value: float, passed: bool, feasibility: bool = False) -> None:
+        rows.append(Row(preset, scenario, target, bound, float(value), bool(passed), feasibility))
 
     for start in REST_STARTS_DEG:
         trace = rest_trace_deg("vertical", start, 5.0, person=preset)
@@ -106,7 +114,7 @@ def measure(preset: str) -> tuple[list[Row], dict]:
         reach = reachable_after_fatigue(scenario, tired, person=preset)
         highest = float(test_trajectory(scenario, trajectory)[:, 1].max())
         add(scenario, f"{trajectory}: reachable at its end-of-test fitness {tired.mean():.2f} (target max "
-            f"{highest:.0f})", f">= {highest:.0f}", reach, reach >= highest)  # fmt: skip
+            f"{highest:.0f})", f">= {highest:.0f}", reach, reach >= highest, feasibility=True)  # fmt: skip
     env = make_env("cycling", person=preset, episode_s=70.0)
     observation, _ = env.reset(seed=0, options={"trajectory": [[0.0, 35.0], [70.0, 35.0]]})
     cadence = []
@@ -142,6 +150,20 @@ def figure(path: Path, preset: str, curves: dict) -> Path:
     return save_figure(fig, path)
 
 
+def verdict(rows: list[Row]) -> tuple[str, int]:
+    """The card's summary line and exit code: 1 only when a calibrated preset misses a target."""
+    targets = [row for row in rows if not row.feasibility]
+    failed = [row for row in targets if not row.passed and row.preset in CALIBRATED_PRESETS]
+    outside = [f"{row.preset}: {row.target}" for row in targets
+               if not row.passed and row.preset not in CALIBRATED_PRESETS]  # fmt: skip
+    infeasible = [f"{row.preset}: {row.target.split(':')[0]}" for row in rows if row.feasibility and not row.passed]
+    met = sum(row.passed for row in targets)
+    text = (f"{met} of {len(targets)} targets met ({len(failed)} missed by a calibrated preset); outside a target, a "
+            f"fact about that drawn person: {'; '.join(outside) or 'none'}; test trajectories infeasible for their "
+            f"person: {', '.join(infeasible) or 'none'}")  # fmt: skip
+    return text, 1 if failed else 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path("outputs/physiology_card"), help="output directory")
@@ -161,12 +183,13 @@ def main(argv: list[str] | None = None) -> int:
         figure(args.out / ("physiology_card" if len(presets) == 1 else f"physiology_card_{preset}"), preset, curves)
     print("| person | scenario | target | bound | measured | met |\n|---|---|---|---|---|---|")
     for row in rows:
-        print(f"| {row.preset} | {row.scenario} | {row.target} | {row.bound} | {row.value:.3g} | "
-              f"{'yes' if row.passed else '**NO**'} |")  # fmt: skip
+        verdict = ("feasible" if row.passed else "**infeasible**") if row.feasibility else (
+            "yes" if row.passed else "**NO**")  # fmt: skip
+        print(f"| {row.preset} | {row.scenario} | {row.target} | {row.bound} | {row.value:.3g} | {verdict} |")
     (args.out / "physiology_card.json").write_text(json.dumps([row.__dict__ for row in rows], indent=1) + "\n")
-    failed = [row for row in rows if not row.passed]
-    print(f"{len(rows) - len(failed)} of {len(rows)} targets met; written to {args.out}")
-    return 1 if failed else 0
+    text, code = verdict(rows)
+    print(f"{text}; written to {args.out}")
+    return code
 
 
 if __name__ == "__main__":
