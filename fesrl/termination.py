@@ -17,6 +17,9 @@ from typing import Any, NoReturn
 
 EXIT_TERMINATED = 128 + signal.SIGTERM
 """Exit code of a command ended by SIGTERM (143), the shell's convention."""
+EXIT_STOP_UNCONFIRMED = 3
+"""Exit code of a session whose stimulator never acknowledged a stop: stimulation may still be on, and the one line
+on stderr tells the operator to use the stimulator's hardware emergency switch (``docs/safety.md``)."""
 
 
 class Terminated(KeyboardInterrupt):

@@ -70,24 +70,28 @@ def run_episode(
         the episode's arrays.
     """
     task = env.unwrapped.task
-    obs, _ = env.reset(seed=seed, options=options)
-    controller.reset(obs)
-    observations, times, measured, targets, stimulation, rewards = [obs], [], [], [], [], []
-    done = False
-    while not done:
-        action = controller.act(obs, explore=explore)
-        next_obs, reward, terminated, truncated, info = env.step(action)
-        if on_step is not None:
-            on_step(float(reward), info)
-        applied = np.asarray(info["stimulation_applied"], dtype=np.float64)
-        controller.observe(Transition(obs, applied, float(reward), next_obs, terminated, truncated))
-        times.append(info["time_s"])
-        measured.append(float(info["measured"][task.tracked_index]))
-        targets.append(float(next_obs[task.target_index]))
-        stimulation.append(applied)
-        rewards.append(float(reward))
-        observations.append(next_obs)
-        obs, done = next_obs, terminated or truncated
+    observations, times, measured, targets, stimulation, rewards = [], [], [], [], [], []
+    try:  # stimulation stops when the episode ends, however it ends, before the caller closes its log
+        obs, _ = env.reset(seed=seed, options=options)
+        controller.reset(obs)
+        observations.append(obs)
+        done = False
+        while not done:
+            action = controller.act(obs, explore=explore)
+            next_obs, reward, terminated, truncated, info = env.step(action)
+            if on_step is not None:
+                on_step(float(reward), info)
+            applied = np.asarray(info["stimulation_applied"], dtype=np.float64)
+            controller.observe(Transition(obs, applied, float(reward), next_obs, terminated, truncated))
+            times.append(info["time_s"])
+            measured.append(float(info["measured"][task.tracked_index]))
+            targets.append(float(next_obs[task.target_index]))
+            stimulation.append(applied)
+            rewards.append(float(reward))
+            observations.append(next_obs)
+            obs, done = next_obs, terminated or truncated
+    finally:
+        stop_stimulation(env)
     return EpisodeResult(
         time_s=np.asarray(times),
         measured=np.asarray(measured),
@@ -97,3 +101,15 @@ def run_episode(
         observations=np.asarray(observations),
         trajectory_name=env.unwrapped.trajectory_name,
     )
+
+
+def stop_stimulation(env: Any) -> None:
+    """Stop the env's stimulation if its plant can (a person's: ``HardwarePlant.stop``, acknowledged by the device).
+
+    Called when an episode ends, normally or by any exception (``act``, a step callback, logging, the plant itself):
+    the stimulator must not wait for its dead-man while the error unwinds, and the stop must come before the
+    episode's log is closed. A failed stop raises, chained to the error that ended the episode.
+    """
+    stop = getattr(getattr(env.unwrapped, "plant", None), "stop", None)
+    if callable(stop):
+        stop()

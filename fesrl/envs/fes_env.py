@@ -157,6 +157,8 @@ class FesEnv(gym.Env):
             for delivered, seconds in self._sensing.deliver(applied, self.time_s):
                 measurement = self.plant.apply(delivered, seconds)
             measurement = self._sensed(measurement)
+        if measurement.applied is not None:  # hardware: what the device delivered, after the driver's limits
+            applied = np.asarray(measurement.applied, dtype=np.float64)
         self._step_index += 1
         self.time_s = self._step_index * self.dt
         self._steps_left -= 1
@@ -211,5 +213,6 @@ class FesEnv(gym.Env):
             "muscle_force_n": measurement.muscle_force_n,
             "reward_terms": {k: float(v) for k, v in terms.items() if k != "total"} if terms else {},
             "current_ma": measurement.current_ma,  # hardware: the current each channel delivered (mA)
+            "pulse_width_us": measurement.pulse_width_us,  # hardware: the pulse width each channel delivered (us)
             "sensor_raw": measurement.sensor_raw,  # hardware: the raw readings behind the measurement
         }

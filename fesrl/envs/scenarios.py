@@ -13,7 +13,7 @@ from fesrl.packaged_config import scenario_control_period_s
 from fesrl.physiology.fatigue import FATIGUE_MODELS, RienerParams
 from fesrl.physiology.recruitment import Recruitment
 from fesrl.plants.person import LimbSettings, Person, resolve_person
-from fesrl.stim.limits import StimulationLimits
+from fesrl.stim.limits import OFF_BELOW, StimulationLimits
 
 REAL_MODEL_SCENARIO = "vertical"
 """The simulated scenario that models a person in ``scenario=real`` (its task, plant, checkpoints and PID gains)."""
@@ -144,8 +144,9 @@ def make_env(
     crank_load_nm_s_rad: float | None = None,
     max_intensity: float | tuple[float, ...] = 1.0,
     max_slew_per_s: float | None = None,
+    off_below: float = OFF_BELOW,
     error_scale: float = 2.0,
-    stimulation_change_weight: float = 0.0,
+    stimulation_change_weight: float = 2.0,
     **person_overrides: Any,
 ) -> FesEnv:
     """Build the simulated ``scenario`` env.
@@ -161,8 +162,10 @@ def make_env(
             ``CRANK_LOAD_NM_S_RAD``).
         max_intensity: safety-gate ceiling, normalised, per channel or for all.
         max_slew_per_s: safety-gate slew limit in intensity per s, or ``None``.
+        off_below: an intensity under this is off (``fesrl.stim.limits.OFF_BELOW``), as on a device.
         error_scale: tracking error (deg or RPM) that costs one reward unit.
-        stimulation_change_weight: weight of the optional reward cost on ``mean|a[t] - a[t-1]|`` (0: the paper's).
+        stimulation_change_weight: weight of the reward cost on ``mean|a[t] - a[t-1]|``; 2.0 is ``fesrl run``'s
+            default (``scenario.env.stimulation_change_weight``; a test keeps the two equal), 0 the paper's.
         person_overrides: single person values on top of ``person`` (``with_overrides``: ``fatigue``,
             ``recruitable_fraction``, ``recruitment_threshold``, ``riener_t_fat_s``, ...).
     """
@@ -183,6 +186,7 @@ def make_env(
     limits = StimulationLimits(
         max_intensity=tuple(max_intensity) if isinstance(max_intensity, list | tuple) else max_intensity,
         max_slew_per_s=max_slew_per_s,
+        off_below=off_below,
     )
     return FesEnv(
         plant,

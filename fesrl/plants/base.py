@@ -24,6 +24,9 @@ class Measurement:
             ``None`` in simulation.
         sensor_raw: hardware only: the raw sensor readings behind ``values`` (e.g. IMU quaternion components), by
             name; empty in simulation.
+        applied: hardware only: the normalised intensity each channel delivered (after the driver's limits; what the
+            env logs as applied), ``(channels,)``; ``None`` in simulation (the gate's output is what was applied).
+        pulse_width_us: hardware only: the pulse width each channel delivered (us, 0 where off), ``(channels,)``.
     """
 
     time_s: float
@@ -33,6 +36,8 @@ class Measurement:
     muscle_force_n: np.ndarray
     current_ma: np.ndarray | None = None
     sensor_raw: dict[str, float] = field(default_factory=dict)
+    applied: np.ndarray | None = None
+    pulse_width_us: np.ndarray | None = None
 
 
 class Plant(Protocol):

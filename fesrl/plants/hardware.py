@@ -4,7 +4,9 @@
 loop clock (``loop_period_s``, 50 Hz), each of which sends them to the stimulator, waits for the tick, checks for an
 operator stop and measures the newest angle sample. So the controller may act at 10 Hz (the simulated arm's rate)
 while the safety checks run at 50 Hz. Every failure path stops the stimulator before it raises: a stale angle
-reading (older than ``max_sample_age_s``), a lost device, an operator stop, any exception.
+reading (older than ``max_sample_age_s``), a lost device, an operator stop, any exception. A stop the stimulator
+could not prove (``StopUnconfirmed`` from the driver, told apart by its ``stop_unconfirmed`` attribute so that this
+layer needs no driver import) becomes ``UnconfirmedStop``, never a message saying that stimulation stopped.
 
 The stimulator and the angle source are injected (``StimulatorDevice``, ``AngleSource``): the drivers live in
 ``fesrl.stim`` and ``fesrl.sensors``, and this layer never imports them.
@@ -44,6 +46,11 @@ class HardwareError(RuntimeError):
     """A hardware session cannot go on; the stimulator has been stopped. The message is one line."""
 
 
+class UnconfirmedStop(HardwareError):
+    """The stimulator did not acknowledge a stop: stimulation may still be on (the CLI's exit code 3, and the
+    operator is told to use the hardware emergency switch)."""
+
+
 class StaleSensorError(HardwareError):
     """The newest angle sample is older than allowed (or there is none)."""
 
@@ -62,11 +69,20 @@ class StimulatorDevice(Protocol):
     def start(self) -> None:
         """Initialise the channel list and start stimulating at 0 mA."""
 
-    def set_intensity(self, intensity: np.ndarray) -> np.ndarray:
-        """Deliver normalised intensities per channel; returns the current sent per channel in mA."""
+    @property
+    def intensity(self) -> np.ndarray:
+        """The normalised intensities last delivered, after the driver's limits."""
+
+    @property
+    def pulse_widths_us(self) -> np.ndarray:
+        """The pulse width each channel last delivered (us, 0 where off)."""
+
+    def set_intensity(self, intensity: np.ndarray, dt_s: float | None = None) -> np.ndarray:
+        """Deliver normalised intensities per channel (gated for ``dt_s`` s since the previous command); returns the
+        current delivered per channel in mA."""
 
     def stop(self) -> None:
-        """Stop all stimulation now."""
+        """Stop all stimulation now; an error with a true ``stop_unconfirmed`` attribute if it was not acknowledged."""
 
     def close(self) -> None:
         """Stop and release the port."""
@@ -147,6 +163,8 @@ class HardwarePlant:
         self.collector = CollectorHold()
         """Automatic garbage collection is off from ``reset`` to ``stop``/``close`` (``fesrl.plants.collector``)."""
         self.current_ma = np.zeros(len(self.channel_names))
+        self.applied = np.zeros(len(self.channel_names))
+        self.pulse_width_us = np.zeros(len(self.channel_names))
         self.sample: AngleSample | None = None
         self.max_sample_age_seen_s = 0.0
         """The oldest sample a tick has found since the last reset (before any grace), in s: how close the loop came
@@ -180,7 +198,10 @@ class HardwarePlant:
             self._check_operator()
             if not self.stimulator.is_stimulating:
                 self._guarded(self.stimulator.start)  # the first step of an episode (reset stops stimulation)
-            self.current_ma = np.asarray(self._guarded(self.stimulator.set_intensity, stimulation), dtype=np.float64)
+            sent = self._guarded(self.stimulator.set_intensity, stimulation, dt_s)
+            self.current_ma = np.asarray(sent, dtype=np.float64)
+            self.applied = np.asarray(self.stimulator.intensity, dtype=np.float64)
+            self.pulse_width_us = np.asarray(self.stimulator.pulse_widths_us, dtype=np.float64)
             late_s = self.clock.wait()
             self._check_operator()
             previous, self.sample = self.sample, self._fresh_sample(late_s)
@@ -204,6 +225,10 @@ class HardwarePlant:
         self._closed = True
         try:
             self.stimulator.close()
+        except Exception as error:
+            if getattr(error, "stop_unconfirmed", False):
+                raise UnconfirmedStop(f"stimulator: {first_line(error)}") from error
+            raise
         finally:
             try:
                 self.angle_source.close()
@@ -212,14 +237,22 @@ class HardwarePlant:
 
     # --- safety --------------------------------------------------------------------------------------------
     def stop(self) -> None:
-        """Stop stimulation, ignoring a device that is already gone; the episode is over, so automatic garbage
-        collection is back on."""
+        """Stop stimulation, ignoring a device that is gone while stopped; the episode is over, so automatic garbage
+        collection is back on.
+
+        Raises:
+            UnconfirmedStop: the stimulator did not acknowledge the stop (it may still stimulate).
+        """
         try:
             self.stimulator.stop()
-        except Exception:  # stopping is best effort; the original error is what matters
-            pass
-        self.current_ma = np.zeros(len(self.channel_names))
-        self.collector.release()
+        except Exception as error:  # best effort, except a stop that was not proven: that must reach the operator
+            if getattr(error, "stop_unconfirmed", False):
+                raise UnconfirmedStop(f"stimulator: {first_line(error)}") from error
+        finally:
+            self.current_ma = np.zeros(len(self.channel_names))
+            self.applied = np.zeros(len(self.channel_names))
+            self.pulse_width_us = np.zeros(len(self.channel_names))
+            self.collector.release()
 
     def _guarded(self, call, *args):  # type: ignore[no-untyped-def]
         try:
@@ -299,6 +332,8 @@ class HardwarePlant:
             muscle_force_n=unknown.copy(),
             current_ma=self.current_ma.copy(),
             sensor_raw=dict(self.sample.raw),
+            applied=self.applied.copy(),
+            pulse_width_us=self.pulse_width_us.copy(),
         )
 
     def timing(self) -> JitterStats:

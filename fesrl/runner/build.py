@@ -22,6 +22,7 @@ def env_kwargs(cfg: DictConfig) -> dict[str, Any]:
     env["person"] = OmegaConf.to_container(cfg.person, resolve=True)
     env["max_intensity"] = float(cfg.stimulator.max_intensity)
     env["max_slew_per_s"] = cfg.stimulator.max_slew_per_s
+    env["off_below"] = float(cfg.stimulator.off_below)
     return env
 
 

@@ -91,16 +91,60 @@ def stimulator_settings(cfg: DictConfig) -> dict[str, Any]:
         except ValueError as error:
             raise ConfigError(f"stimulator: {error}") from None
         current_ranges.append(current_range)
+    max_charge_uc = charge_ceiling_uc(cfg)
+    for index, current_range in enumerate(current_ranges):
+        if current_range.max_charge_uc > max_charge_uc + 1e-9:
+            raise ConfigError(f"stimulator: channel {channels[index]}: current_max_ma={current_range.current_max_ma} "
+                              f"x pulse_width_us={current_range.pulse_width_us} is {current_range.max_charge_uc:g} uC "
+                              f"per phase, above stimulator.max_charge_per_phase_uc={max_charge_uc:g}")  # fmt: skip
+    limits = stimulation_limits(cfg, current_ranges)
     try:
-        slew = None if s.max_slew_per_s is None else float(s.max_slew_per_s)
-        limits = StimulationLimits(float(s.max_intensity), slew)
         max_session_s = None if s.max_session_s is None else float(s.max_session_s)
         stimulator_class(str(s.name)).validate(channels, current_ranges, frequency_hz=float(s.frequency_hz),
-                                     timeout_s=float(s.ack_timeout_s), max_session_s=max_session_s)  # fmt: skip
+                                     timeout_s=float(s.ack_timeout_s), max_session_s=max_session_s,
+                                     deadman_s=float(s.deadman_s), max_charge_uc=max_charge_uc)  # fmt: skip
     except (TypeError, ValueError) as error:
         raise ConfigError(f"stimulator: {error}") from None
     return {
         "port": str(s.port), "channels": channels, "current_ranges": current_ranges,
         "frequency_hz": float(s.frequency_hz), "timeout_s": float(s.ack_timeout_s), "limits": limits,
-        "max_session_s": None if s.max_session_s is None else float(s.max_session_s),
+        "max_session_s": max_session_s, "deadman_s": float(s.deadman_s), "max_charge_uc": max_charge_uc,
     }  # fmt: skip
+
+
+def charge_ceiling_uc(cfg: DictConfig) -> float:
+    """``stimulator.max_charge_per_phase_uc`` (uC); above the default only with ``stimulator.allow_high_charge``."""
+    from fesrl.stim.current import MAX_CHARGE_PER_PHASE_UC
+
+    s = cfg.stimulator
+    ceiling = float(s.max_charge_per_phase_uc)
+    if not (math.isfinite(ceiling) and ceiling > 0):
+        raise ConfigError(f"stimulator.max_charge_per_phase_uc={ceiling} must be > 0 (uC)")
+    if ceiling > MAX_CHARGE_PER_PHASE_UC and s.allow_high_charge is not True:
+        raise ConfigError(f"stimulator.max_charge_per_phase_uc={ceiling:g} is above the default "
+                          f"{MAX_CHARGE_PER_PHASE_UC:g} uC: set stimulator.allow_high_charge=true to allow it "
+                          "(docs/safety.md, Limits)")  # fmt: skip
+    return ceiling
+
+
+def stimulation_limits(cfg: DictConfig, current_ranges: Sequence[Any] | None = None) -> StimulationLimits:
+    """The limits of the ``stimulator`` group, the same for the env's gate and the driver: ceiling, ``off_below``
+    and the slew, per channel the tighter of ``max_slew_per_s`` and ``max_slew_ma_per_s`` (mA/s over the channel's
+    ``current_max_ma - current_min_ma``; ``current_ranges`` default to the config's)."""
+    s = cfg.stimulator
+    try:
+        slew = None if s.max_slew_per_s is None else float(s.max_slew_per_s)
+        ma_per_s = OmegaConf.select(cfg, "stimulator.max_slew_ma_per_s")
+        if ma_per_s is not None:
+            ma_per_s = float(ma_per_s)
+            if not (math.isfinite(ma_per_s) and ma_per_s > 0):
+                raise ValueError(f"max_slew_ma_per_s must be > 0 (mA/s) or null, got {ma_per_s}")
+            spans = ([c.current_max_ma - c.current_min_ma for c in current_ranges] if current_ranges is not None
+                     else [float(hi) - float(lo) for lo, hi in zip(s.current_min_ma, s.current_max_ma, strict=True)])
+            per_channel = tuple(min(slew or math.inf, ma_per_s / span) if span > 0 else (slew or math.inf)
+                                for span in spans)  # fmt: skip
+            slew = per_channel if all(math.isfinite(v) for v in per_channel) else slew
+        off_below = float(OmegaConf.select(cfg, "stimulator.off_below", default=StimulationLimits.off_below))
+        return StimulationLimits(float(s.max_intensity), slew, off_below)
+    except (TypeError, ValueError) as error:
+        raise ConfigError(f"stimulator: {error}") from None

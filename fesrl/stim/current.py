@@ -1,10 +1,11 @@
 """Normalised intensity to stimulation current: per-channel current range and the device's current grid (pure).
 
 A channel's current range is its motor threshold ``current_min_ma`` (the smallest current that gives a visible
-contraction), the largest current the volunteer tolerates ``current_max_ma`` and a fixed pulse width. Intensity 0 is
-off (0 mA); intensity in ``(0, 1]`` maps linearly onto ``current_min_ma..current_max_ma``, rounded *down* to the
-device's current step. Whatever the input (NaN, inf, negative, huge), the result is never above ``current_max_ma``
-nor the device's maximum: the mapping clamps again even though its input already went through the ``SafetyGate``.
+contraction), the largest current the volunteer tolerates ``current_max_ma`` and a fixed pulse width. An intensity
+under ``off_below`` (``fesrl.stim.limits.OFF_BELOW``) is off (0 mA); intensity in ``[off_below, 1]`` maps linearly
+onto ``current_min_ma..current_max_ma``, rounded *down* to the device's current step. Whatever the input (NaN, inf,
+negative, huge), the result is never above ``current_max_ma`` nor the device's maximum: the mapping clamps again even
+though its input already went through the ``SafetyGate``.
 """
 
 from __future__ import annotations
@@ -18,6 +19,13 @@ import numpy as np
 from fesrl.stim import sciencemode1 as sm1
 from fesrl.stim import sciencemode2 as sm2
 
+US_PER_MS = 1000.0
+MAX_CHARGE_PER_PHASE_UC = 30.0
+"""Default per-channel charge-per-phase ceiling (uC = mA x us / 1000). A project choice, not a standard's number:
+IEC 60601-2-10 bounds a surface stimulator's energy per pulse (300 mJ into 500 ohm) and asks the operator's
+attention above 2 mA/cm^2, but sets no charge per phase (docs/reference/stimulation_safety.md). 30 uC is 2.5 times
+the default top of range (40 mA at 300 us: 12 uC) and half the devices' most (126-130 mA at 500 us: 63-65 uC);
+above it a config needs ``stimulator.allow_high_charge=true``."""
 _ROUNDING_TOLERANCE_MA = 1e-9
 """Slack before rounding down, so that e.g. ``10 + 0.5 * 30`` computed as 24.999999999 still gives 25 mA."""
 
@@ -74,9 +82,18 @@ class CurrentRange:
         if isinstance(self.pulse_width_us, bool) or not isinstance(self.pulse_width_us, int | np.integer):
             raise ValueError(f"pulse_width_us must be an integer, got {self.pulse_width_us!r}")
 
-    def violations(self, device: DeviceCurrentLimits) -> list[str]:
-        """Every way this current range exceeds ``device``'s limits, one sentence each (empty when acceptable)."""
+    @property
+    def max_charge_uc(self) -> float:
+        """Charge per phase at ``current_max_ma`` (uC): the most this channel ever delivers per pulse phase."""
+        return charge_per_phase_uc(self.current_max_ma, self.pulse_width_us)
+
+    def violations(self, device: DeviceCurrentLimits, max_charge_uc: float | None = None) -> list[str]:
+        """Every way this current range exceeds ``device``'s limits (and the charge-per-phase ceiling
+        ``max_charge_uc`` in uC, ``None``: none), one sentence each (empty when acceptable)."""
         out = []
+        if max_charge_uc is not None and self.max_charge_uc > max_charge_uc + 1e-9:
+            out.append(f"current_max_ma={self.current_max_ma} at pulse_width_us={self.pulse_width_us} is "
+                       f"{self.max_charge_uc:g} uC per phase, above the ceiling {max_charge_uc:g} uC")  # fmt: skip
         if self.current_max_ma > device.max_current_ma:
             out.append(f"current_max_ma={self.current_max_ma} above the {device.name} maximum {device.max_current_ma}")
         if not device.min_pulse_width_us <= self.pulse_width_us <= device.max_pulse_width_us:
@@ -86,26 +103,32 @@ class CurrentRange:
             )
         return out
 
-    def check(self, device: DeviceCurrentLimits) -> None:
-        """Raise ``ValueError`` naming each limit of ``device`` this current range breaks."""
-        problems = self.violations(device)
+    def check(self, device: DeviceCurrentLimits, max_charge_uc: float | None = None) -> None:
+        """Raise ``ValueError`` naming each limit of ``device`` (and the charge ceiling) this current range breaks."""
+        problems = self.violations(device, max_charge_uc)
         if problems:
             raise ValueError("CurrentRange: " + "; ".join(problems))
 
 
+def charge_per_phase_uc(current_ma: float | np.ndarray, pulse_width_us: float | np.ndarray) -> float | np.ndarray:
+    """Charge of one pulse phase (uC): ``current_ma * pulse_width_us / 1000``."""
+    return np.asarray(current_ma, dtype=np.float64) * np.asarray(pulse_width_us, dtype=np.float64) / US_PER_MS
+
+
 def intensity_to_current_ma(
-    intensity: object, current_ranges: Sequence[CurrentRange], device: DeviceCurrentLimits
+    intensity: object, current_ranges: Sequence[CurrentRange], device: DeviceCurrentLimits, off_below: float = 0.0
 ) -> np.ndarray:
     """Current per channel for normalised intensities.
 
     Args:
         intensity: one value per channel (array-like, shape ``(channels,)``), normally the ``SafetyGate`` output.
-            Non-finite and non-positive values give 0 mA; values above 1 count as 1.
+            Non-finite and non-positive values, and values under ``off_below``, give 0 mA; values above 1 count as 1.
         current_ranges: one per channel, in the same order.
         device: the stimulator's limits; every current range must be within them.
+        off_below: intensities under it are off (``fesrl.stim.limits.OFF_BELOW`` on every driver).
 
     Returns:
-        Integer currents in mA, shape ``(channels,)``: 0 for intensity 0, else
+        Integer currents in mA, shape ``(channels,)``: 0 for an intensity under ``off_below`` (or 0), else
         ``current_min_ma + intensity * (current_max_ma - current_min_ma)`` rounded down to
         ``device.current_step_ma``, and at most ``current_max_ma`` and ``device.max_current_ma``.
 
@@ -117,7 +140,7 @@ def intensity_to_current_ma(
     values = np.array(intensity, dtype=np.float64).reshape(-1)
     if values.shape != (len(current_ranges),):
         raise ValueError(f"{values.size} intensities for {len(current_ranges)} channels")
-    on = np.isfinite(values) & (values > 0.0)
+    on = np.isfinite(values) & (values > 0.0) & (values >= off_below)
     x = np.where(on, np.minimum(values, 1.0), 0.0)
     lo = np.array([c.current_min_ma for c in current_ranges], dtype=np.float64)
     hi = np.array([c.current_max_ma for c in current_ranges], dtype=np.float64)

@@ -24,7 +24,24 @@ class DeviceLost(StimulatorError):
 
 
 class SessionLimitReached(StimulatorError):
-    """``max_session_s`` passed since the first ``start()``; stimulation was stopped."""
+    """``max_session_s`` of stimulation (time with any channel above 0 mA) is used up; stimulation was stopped."""
+
+
+class DeadmanStop(StimulatorError):
+    """The control loop sent no update within ``deadman_s``; the driver's supervisor stopped stimulation (the device
+    acknowledged the stop)."""
+
+
+EMERGENCY_SWITCH = "USE THE STIMULATOR'S HARDWARE EMERGENCY SWITCH NOW"
+"""What the operator must do when a stop was not acknowledged: the host can no longer prove the current is off."""
+
+
+class StopUnconfirmed(StimulatorError):
+    """A stop was sent (and retried) but the device never acknowledged it, or the port was lost while stimulating:
+    stimulation may still be on. The message ends with ``EMERGENCY_SWITCH``."""
+
+    stop_unconfirmed = True
+    """Read by layers that must not import the drivers (``fesrl.plants.hardware``) to tell this error apart."""
 
 
 class StimulatorStateError(StimulatorError):

@@ -20,7 +20,8 @@ from fesrl.stim.stimulator import MS_PER_S, Stimulator, interval_code
 
 _log = logging.getLogger(__name__)
 KEEPALIVE_PERIOD_S = 0.3
-"""RehaStim 2: send ``Watchdog`` when nothing was sent for this long (s); the device waits 1.2 s (reference)."""
+"""RehaStim 2: send ``Watchdog`` when nothing was sent for this long (s) and the loop is alive (an update within
+``deadman_s``); the device waits 1.2 s (reference)."""
 INIT_WAIT_S = 0.6
 """RehaStim 2: wait this long for the device's ``Init`` (sent every 0.5 s until acknowledged, reference)."""
 
@@ -78,7 +79,8 @@ class RehaStim2(Stimulator):
     def _background(self, now_s: float) -> None:
         for item in self._decoder.feed(self._poll()):
             self._unasked(item)
-        if self._stimulating and now_s - self._last_tx_s >= KEEPALIVE_PERIOD_S:
+        alive = now_s - self._last_update_s <= self.deadman_s  # a hung loop gets no keep-alive (docs/safety.md)
+        if self._stimulating and alive and now_s - self._last_tx_s >= KEEPALIVE_PERIOD_S:
             self._write(sm2.encode(sm2.Watchdog(), self._next_number()))
 
     def _next_number(self) -> int:
@@ -89,13 +91,13 @@ class RehaStim2(Stimulator):
         """A packet that answers nothing we wait for: a fault, a restart, or a late answer (dropped)."""
         message = item.message if isinstance(item, sm2.Packet) else None
         if isinstance(message, sm2.StimulationError):
-            self._mark_stopped()
+            self._device_stopped()
             code = sm2.StimulationErrorCode(message.code).name if message.code in (-1, -2, -3) else message.code
             raise StimulatorFault(f"{self.name}: the device stopped stimulation: StimulationError {code}")
         if isinstance(message, sm2.Init) and isinstance(item, sm2.Packet):
             self._ack_init(item.number)
             if self._stimulating:
-                self._mark_stopped()
+                self._device_stopped()
                 raise StimulatorFault(f"{self.name}: the device restarted (sent Init) and stopped stimulation")
         elif item is not None:
             _log.debug("%s: dropped %s", self.name, item)

@@ -1,4 +1,16 @@
-"""The stimulator driver base: safety gate, current mapping, acks with timeouts, a supervisor thread, stop on error.
+"""The stimulator driver base: limits, current mapping, acks with timeouts, a dead-man supervisor, proven stops.
+
+Safety, in short (``docs/safety.md``):
+
+- **Dead-man**: a supervisor thread stops stimulation (and waits for the device's ack) unless ``set_intensity`` came
+  within ``deadman_s``; it polls every ``SUPERVISOR_PERIOD_S``, so the stop starts at most ``deadman_s +
+  SUPERVISOR_PERIOD_S`` after the last update. The lock it takes is never held by a caller longer than one
+  command's ack wait (``timeout_s``) plus a stop's retries: no user code ever runs under it.
+- **Proven stops**: a stop counts once the device acknowledged it (``STOP_ATTEMPTS`` tries); otherwise, while the
+  device may stimulate, ``StopUnconfirmed`` (the operator must use the hardware emergency switch).
+- **One gate**: the driver re-applies only the idempotent clamp (ceiling, NaN, ``off_below``) and refuses a change
+  faster than the slew limit, measured on the caller's ``dt_s``; a command from the env's ``SafetyGate`` reaches the
+  device unchanged, and ``intensity``/``currents_ma``/``pulse_widths_us`` say what was delivered.
 
 ``RehaStim1`` (``rehastim1.py``) and ``RehaStim2`` (``rehastim2.py``) fill in the protocol; ``rehastim.py`` has the
 factory and the overview.
@@ -19,23 +31,40 @@ import numpy as np
 import serial
 
 from fesrl.stim import sciencemode1 as sm1
-from fesrl.stim.current import CurrentRange, DeviceCurrentLimits, intensity_to_current_ma
+from fesrl.stim.current import MAX_CHARGE_PER_PHASE_UC, CurrentRange, DeviceCurrentLimits, intensity_to_current_ma
 from fesrl.stim.errors import (
+    EMERGENCY_SWITCH,
+    DeadmanStop,
     DeviceLost,
     SessionLimitReached,
     StimulatorError,
     StimulatorStateError,
     StimulatorTimeout,
+    StopUnconfirmed,
     one_line,
 )
-from fesrl.stim.limits import SafetyGate, StimulationLimits
+from fesrl.stim.limits import StimulationLimits, clamp_intensity
 from fesrl.stim.serial_port import open_serial
 
 _log = logging.getLogger(__name__)
 READ_SLICE_S = 0.01
 """Serial read timeout (s); a command's answer is read in slices until its own deadline."""
-SUPERVISOR_PERIOD_S = 0.05
-"""How often the background thread polls the port, the session clock and the keep-alive (s)."""
+SUPERVISOR_PERIOD_S = 0.01
+"""How often the supervisor thread polls the port, the dead-man, the session budget and the keep-alive (s): the
+dead-man's stop starts at most this long after ``deadman_s`` ran out."""
+DEADMAN_S = 0.45
+"""Default ``deadman_s``: stimulation stops when no update came for this long (s). The longest gap a healthy
+``HardwarePlant`` loop leaves between updates is one 20 ms tick, plus a host pause (docs/realtime.md: up to ~180 ms,
+which the supervisor sits out too), plus the stale-angle grace after it (at most 0.22 s,
+``fesrl.plants.hardware.grace_s``): 0.42 s. 0.45 s covers it and stays well under RehaStim 2's own 1.2 s watchdog
+(docs/reference/sciencemode.md), which the keep-alive no longer defeats."""
+MAX_DEADMAN_S = 1.0
+"""Largest ``deadman_s`` accepted (s): below RehaStim 2's 1.2 s watchdog, which a longer one would only duplicate."""
+STOP_ATTEMPTS = 3
+"""A stop is sent up to this many times, each waiting ``timeout_s`` for the ack, before it is reported unconfirmed."""
+SLEW_TOLERANCE_S = 0.02
+"""Slack of the slew check on wall-clock time (s, one 50 Hz loop tick): a command gated for ``dt_s`` that arrives a
+little early (loop jitter) is not reshaped a second time."""
 MS_PER_S = 1000.0
 
 
@@ -55,9 +84,12 @@ class Stimulator(ABC):
         current_ranges: one ``CurrentRange`` per channel, within the device's limits.
         frequency_hz: stimulation frequency (Hz), rounded to the device's 0.5 ms grid (``frequency_hz`` attribute).
         timeout_s: how long to wait for each answer, and for a blocked write (s).
-        limits: the ``SafetyGate`` limits (normalised intensity ceiling, slew limit).
-        max_session_s: after this long since the first ``start()`` (s), stimulation is stopped and every call but
-            ``stop``/``close`` raises ``SessionLimitReached``; ``None`` for no limit.
+        limits: the limits (normalised intensity ceiling, slew limit, ``off_below``), enforced on what is sent.
+        max_session_s: after this much stimulation (s with any channel above 0 mA, ``stimulated_s``), stimulation is
+            stopped and every call but ``stop``/``close`` raises ``SessionLimitReached``; ``None`` for no limit.
+        deadman_s: stimulation is stopped when no ``set_intensity`` came for this long (s), ``DEADMAN_S``.
+        max_charge_uc: per-channel charge-per-phase ceiling (uC); each ``current_max_ma * pulse_width_us / 1000``
+            must be within it (``None``: no ceiling beyond the device's).
 
     Raises:
         ValueError: a setting outside the device's limits, with one sentence per problem.
@@ -77,19 +109,30 @@ class Stimulator(ABC):
         timeout_s: float = 0.5,
         limits: StimulationLimits | None = None,
         max_session_s: float | None = None,
+        deadman_s: float = DEADMAN_S,
+        max_charge_uc: float | None = MAX_CHARGE_PER_PHASE_UC,
     ) -> None:
-        self._check_settings(channels, current_ranges, frequency_hz, timeout_s, max_session_s)
+        self._check_settings(channels, current_ranges, frequency_hz, timeout_s, max_session_s, deadman_s, max_charge_uc)
         self.port, self.timeout_s, self.max_session_s = port, float(timeout_s), max_session_s
+        self.deadman_s = float(deadman_s)
         self.name = f"{type(self).__name__} on {port}"
-        self._gate = SafetyGate(len(self.channels), limits)
-        self._currents = np.zeros(len(self.channels), dtype=np.int64)
+        self.limits = limits or StimulationLimits()
+        n = len(self.channels)
+        self._ceilings = self.limits.ceilings(n)
+        self._slew_rates = self.limits.slew_rates(n)
+        self._currents = np.zeros(n, dtype=np.int64)
+        self._intensity = np.zeros(n)
         self._lock = threading.RLock()  # re-entrant: a signal handler may stop() while this thread holds it
         self._closed = threading.Event()
         self._stimulating = False
+        self._may_stimulate = False  # False only once the device acknowledged a stop (or reported one)
+        self._unconfirmed: str | None = None
         self._lost: str | None = None
         self._pending: StimulatorError | None = None
-        self._session_start_s: float | None = None
+        self._stimulated_before_s = 0.0
+        self._on_since_s: float | None = None
         self._last_update_s = self._last_tx_s = time.monotonic()
+        self._last_change_s = -math.inf
         try:
             self._serial = open_serial(port, timeout=READ_SLICE_S, write_timeout=self.timeout_s, **self.serial_settings)
         except (serial.SerialException, OSError, ValueError) as exc:
@@ -112,11 +155,14 @@ class Stimulator(ABC):
         frequency_hz: float = 50.0,
         timeout_s: float = 0.5,
         max_session_s: float | None = None,
+        deadman_s: float = DEADMAN_S,
+        max_charge_uc: float | None = MAX_CHARGE_PER_PHASE_UC,
     ) -> float:
         """Every check of the constructor's settings, without opening a port (a config's pre-check); returns the
         stimulation frequency the device will run at (Hz); raises ``ValueError`` like the constructor."""
         probe = cls.__new__(cls)
-        probe._check_settings(channels, current_ranges, frequency_hz, timeout_s, max_session_s)
+        probe._check_settings(channels, current_ranges, frequency_hz, timeout_s, max_session_s, deadman_s,
+                              max_charge_uc)
         return probe.frequency_hz
 
     def _check_settings(
@@ -126,6 +172,8 @@ class Stimulator(ABC):
         frequency_hz: float,
         timeout_s: float,
         max_session_s: float | None,
+        deadman_s: float = DEADMAN_S,
+        max_charge_uc: float | None = MAX_CHARGE_PER_PHASE_UC,
     ) -> None:
         """Check the settings and derive the channel mask, pulse widths and device frequency from them."""
         self.channels, self.current_ranges = tuple(channels), tuple(current_ranges)
@@ -134,7 +182,9 @@ class Stimulator(ABC):
         if len(self.current_ranges) != len(self.channels):
             raise ValueError(f"{len(self.current_ranges)} current_ranges for {len(self.channels)} channels")
         for current_range in self.current_ranges:
-            current_range.check(self.device)
+            current_range.check(self.device, max_charge_uc)
+        if not (math.isfinite(deadman_s) and 0 < deadman_s <= MAX_DEADMAN_S):
+            raise ValueError(f"deadman_s must be in (0, {MAX_DEADMAN_S:g}] s, got {deadman_s}")
         if not (math.isfinite(timeout_s) and timeout_s > 0):
             raise ValueError(f"timeout_s must be > 0, got {timeout_s}")
         if max_session_s is not None and not (math.isfinite(max_session_s) and max_session_s > 0):
@@ -172,64 +222,113 @@ class Stimulator(ABC):
         return self._stimulating
 
     @property
+    def stop_confirmed(self) -> bool:
+        """False while a stop was not acknowledged (``StopUnconfirmed``): the device may still stimulate."""
+        return self._unconfirmed is None
+
+    @property
     def currents_ma(self) -> np.ndarray:
-        """The currents last sent (mA), shape ``(channels,)``; zeros when stopped."""
+        """The currents last delivered (mA, acknowledged), shape ``(channels,)``; zeros when stopped."""
         return self._currents.copy()
+
+    @property
+    def intensity(self) -> np.ndarray:
+        """The normalised intensities last delivered (after the limits), shape ``(channels,)``; zeros when stopped."""
+        return self._intensity.copy()
+
+    @property
+    def pulse_widths_us(self) -> np.ndarray:
+        """The pulse width each channel last delivered (us; 0 where its current is 0), shape ``(channels,)``."""
+        return np.where(self._currents > 0, np.asarray(self._pulse_widths_us), 0).astype(np.int64)
+
+    @property
+    def stimulated_s(self) -> float:
+        """Seconds of stimulation so far (any channel above 0 mA), over every ``start``; what ``max_session_s``
+        counts."""
+        on_since = self._on_since_s
+        return self._stimulated_before_s + (time.monotonic() - on_since if on_since is not None else 0.0)
+
+    @property
+    def session_budget_left_s(self) -> float | None:
+        """Seconds of stimulation left before ``max_session_s`` (0 when used up); ``None`` without a limit."""
+        if self.max_session_s is None:
+            return None
+        return max(0.0, self.max_session_s - self.stimulated_s)
 
     def start(self) -> None:
         """Initialise the channel list and start stimulating at 0 mA on every channel."""
         with self._lock:
             self._check_usable()
+            self._may_stimulate = True
             with self._failsafe():
                 self._send_init()
                 self._send_update(np.zeros(len(self.channels), dtype=np.int64))
             self._stimulating = True
-            self._gate.reset()
-            self._currents[:] = 0
-            self._last_update_s = time.monotonic()
-            self._session_start_s = self._session_start_s or self._last_update_s
+            self._deliver(np.zeros(len(self.channels)), np.zeros(len(self.channels), dtype=np.int64), time.monotonic())
+            self._last_change_s = -math.inf  # it was off: as if 0 had been held for ever (see ``_limit``)
 
-    def set_intensity(self, intensity: np.ndarray) -> np.ndarray:
-        """Stimulate at normalised ``intensity`` (shape ``(channels,)``; anything unsafe is clamped or zeroed).
+    def set_intensity(self, intensity: np.ndarray, dt_s: float | None = None) -> np.ndarray:
+        """Stimulate at normalised ``intensity`` (shape ``(channels,)``); the limits are enforced, never exceeded.
+
+        Args:
+            intensity: normally the env's ``SafetyGate`` output, which passes unchanged; anything unsafe (NaN, inf,
+                negative, above the ceiling, under ``off_below``) is clamped or zeroed, and a change faster than the
+                slew limit is cut to it.
+            dt_s: the time the caller's gate allowed for the change since its previous command (the control period,
+                s); the slew check uses it, at most the wall-clock time since the last change plus
+                ``SLEW_TOLERANCE_S``. ``None``: the wall-clock time since the last update.
 
         Returns:
-            The integer currents sent (mA), shape ``(channels,)``.
+            The integer currents delivered (mA), shape ``(channels,)``.
         """
         with self._lock:
             self._check_usable()
             if not self._stimulating:
                 raise StimulatorStateError(f"{self.name}: set_intensity() before start()")
             now_s = time.monotonic()
-            safe = self._gate.apply(intensity, now_s - self._last_update_s)
-            currents = intensity_to_current_ma(safe, self.current_ranges, self.device)
+            safe = self._limit(intensity, now_s, dt_s)
+            currents = intensity_to_current_ma(safe, self.current_ranges, self.device, self.limits.off_below)
             with self._failsafe():
                 self._send_update(currents)
-            self._currents, self._last_update_s = currents, now_s
+            self._deliver(safe, currents, now_s)
             return currents.copy()
 
     def stop(self) -> None:
-        """Stop stimulating and wait for the ack; allowed in any state (a no-op once closed)."""
+        """Stop stimulating and wait for the device's ack (retried); allowed in any state (a no-op once closed).
+
+        Raises:
+            StopUnconfirmed: no ack after ``STOP_ATTEMPTS`` tries (or the port is lost) while the device may
+                stimulate: the operator must use the hardware emergency switch.
+            StimulatorError: the stop failed but the device had already acknowledged being stopped.
+        """
         with self._lock:
             if self._closed.is_set():
+                if self._unconfirmed is not None:
+                    raise StopUnconfirmed(self._unconfirmed)
                 return
-            self._mark_stopped()
-            if self._lost is not None:
-                raise DeviceLost(self._lost)
-            self._send_stop()
+            if isinstance(self._pending, DeadmanStop):
+                self._pending = None  # the caller stops anyway: the dead-man's stop needs no report any more
+            self._confirm_stop()
 
     def close(self) -> None:
-        """Send a stop (errors are logged, not raised), close the port and end the background thread."""
+        """Send a stop, close the port and end the supervisor thread; a failed stop is logged, except
+        ``StopUnconfirmed``, raised once the port is closed."""
+        unconfirmed: StopUnconfirmed | None = None
         with self._lock:
             if self._closed.is_set():
                 return
             try:
-                self.stop()
+                self._confirm_stop()
+            except StopUnconfirmed as exc:
+                unconfirmed = exc
             except StimulatorError as exc:
-                _log.error("%s: stop on close failed, the device may still stimulate: %s", self.name, exc)
+                _log.error("%s: stop on close failed (the device had acknowledged being stopped): %s", self.name, exc)
             finally:
                 self._closed.set()
                 self._serial.close()
         self._thread.join()
+        if unconfirmed is not None:
+            raise unconfirmed
 
     def __enter__(self) -> Stimulator:
         return self
@@ -238,14 +337,84 @@ class Stimulator(ABC):
         self.close()
 
     # Shared machinery.
+    def _limit(self, intensity: object, now_s: float, dt_s: float | None) -> np.ndarray:
+        """``intensity`` within the limits: the gate's idempotent clamp, then the slew limit as a bound (a command
+        within it passes unchanged)."""
+        off_below = self.limits.off_below
+        safe = clamp_intensity(intensity, self._ceilings, off_below)
+        if self._slew_rates is None or not np.any(safe > 0.0):
+            return safe
+        if dt_s is None:
+            window_s = now_s - self._last_update_s
+        else:
+            declared = float(dt_s) if math.isfinite(dt_s) and dt_s > 0 else 0.0
+            window_s = min(declared, now_s - self._last_change_s + SLEW_TOLERANCE_S)
+        step = self._slew_rates * max(window_s, 0.0)
+        last = self._intensity
+        rise = np.where(last < off_below, np.maximum(step, off_below), step)
+        limited = np.clip(np.clip(safe, last - step, last + rise), 0.0, self._ceilings)
+        limited[limited < off_below] = 0.0
+        return limited
+
+    def _deliver(self, safe: np.ndarray, currents: np.ndarray, now_s: float) -> None:
+        """Record what the device acknowledged: intensities, currents, the stimulation clock."""
+        if not np.array_equal(safe, self._intensity):
+            self._last_change_s = now_s
+        self._intensity, self._currents, self._last_update_s = safe.copy(), currents, now_s
+        on = bool(np.any(currents > 0))
+        if on and self._on_since_s is None:
+            self._on_since_s = now_s
+        elif not on:
+            self._close_on_interval(now_s)
+
+    def _close_on_interval(self, now_s: float) -> None:
+        if self._on_since_s is not None:
+            self._stimulated_before_s += max(0.0, now_s - self._on_since_s)
+            self._on_since_s = None
+
     def _mark_stopped(self) -> None:
+        """The host sends nothing more (no update, no keep-alive); the device is stopped only once it acked."""
         self._stimulating = False
-        self._gate.reset()
+        self._close_on_interval(time.monotonic())
+        self._intensity = np.zeros(len(self.channels))
         self._currents = np.zeros(len(self.channels), dtype=np.int64)
 
-    def _session_over(self, now_s: float) -> bool:
-        start = self._session_start_s
-        return self.max_session_s is not None and start is not None and now_s - start >= self.max_session_s
+    def _device_stopped(self) -> None:
+        """The device acknowledged a stop, or reported that it stopped by itself."""
+        self._mark_stopped()
+        self._may_stimulate = False
+        self._unconfirmed = None
+
+    def _confirm_stop(self) -> None:
+        """Stop and wait for the ack, ``STOP_ATTEMPTS`` tries; raise ``StopUnconfirmed`` if none came while the
+        device may stimulate (else the last error)."""
+        self._mark_stopped()
+        if self._lost is not None:
+            if self._may_stimulate:
+                raise StopUnconfirmed(self._unconfirmed or f"{self._lost}; stimulation may still be on: "
+                                      f"{EMERGENCY_SWITCH}")  # fmt: skip
+            raise DeviceLost(self._lost)
+        error: StimulatorError | None = None
+        for _ in range(STOP_ATTEMPTS):
+            try:
+                self._send_stop()
+            except DeviceLost as exc:
+                error = exc
+                break
+            except StimulatorError as exc:
+                error = exc
+                continue
+            self._device_stopped()
+            return
+        assert error is not None
+        if not self._may_stimulate:
+            raise error
+        self._unconfirmed = (f"{self.name}: the device did not acknowledge the stop ({one_line(error)}); stimulation "
+                             f"may still be on: {EMERGENCY_SWITCH}")  # fmt: skip
+        raise StopUnconfirmed(self._unconfirmed) from error
+
+    def _session_over(self) -> bool:
+        return self.max_session_s is not None and self.stimulated_s >= self.max_session_s
 
     def _check_usable(self) -> None:
         if self._closed.is_set():
@@ -255,10 +424,11 @@ class Stimulator(ABC):
         if self._pending is not None:
             error, self._pending = self._pending, None
             raise error
-        if self._session_over(time.monotonic()):
+        if self._session_over():
             if self._stimulating:
                 self._abort()
-            raise SessionLimitReached(f"{self.name}: max_session_s={self.max_session_s:g} s reached, stimulation off")
+            raise SessionLimitReached(f"{self.name}: max_session_s={self.max_session_s:g} s of stimulation used up, "
+                                      "stimulation off")  # fmt: skip
 
     @contextlib.contextmanager
     def _failsafe(self) -> Iterator[None]:
@@ -270,30 +440,47 @@ class Stimulator(ABC):
             raise
 
     def _abort(self) -> None:
-        """Best-effort stop after an error: never raises."""
-        self._mark_stopped()
-        if self._lost is None and self._serial.is_open:
-            with contextlib.suppress(StimulatorError):
-                self._send_stop()
+        """Stop after an error (acknowledged, retried); never raises: a stop left unconfirmed is raised by the next
+        ``stop``/``close``."""
+        try:
+            self._confirm_stop()
+        except StimulatorError as exc:
+            _log.error("%s: stop after an error failed: %s", self.name, exc)
 
     def _supervise(self) -> None:
         while not self._closed.wait(SUPERVISOR_PERIOD_S):
-            with self._lock:
+            with self._lock:  # held by callers only for a command's ack wait: never by user code
                 if self._closed.is_set() or self._lost is not None:
                     return
                 now_s = time.monotonic()
                 try:
                     self._background(now_s)
-                    if self._stimulating and self._session_over(now_s):
-                        _log.warning("%s: max_session_s reached, stopping", self.name)
+                    if self._stimulating and now_s - self._last_update_s > self.deadman_s:
+                        self._deadman(now_s)
+                    elif self._stimulating and self._session_over():
+                        _log.warning("%s: max_session_s of stimulation used up, stopping", self.name)
                         self._abort()
+                except StopUnconfirmed as exc:
+                    _log.error("%s", exc)
+                    self._pending = exc
                 except StimulatorError as exc:
                     _log.error("%s: %s", self.name, exc)
                     self._pending = self._pending or exc
                     self._abort()
 
+    def _deadman(self, now_s: float) -> None:
+        """No update for ``deadman_s``: stop (acknowledged), and tell the loop at its next call."""
+        idle_ms = MS_PER_S * (now_s - self._last_update_s)
+        self._confirm_stop()
+        message = (f"{self.name}: no update for {idle_ms:.0f} ms (deadman_s={self.deadman_s:g} s): the dead-man "
+                   "stopped stimulation (acknowledged)")  # fmt: skip
+        _log.error("%s", message)
+        self._pending = DeadmanStop(message)
+
     def _lose(self, exc: BaseException) -> DeviceLost:
         self._lost = f"{self.name}: connection lost ({one_line(exc)})"
+        if self._may_stimulate:
+            self._unconfirmed = f"{self._lost}; stimulation may still be on: {EMERGENCY_SWITCH}"
         self._mark_stopped()
         return DeviceLost(self._lost)
 

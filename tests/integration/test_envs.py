@@ -120,7 +120,7 @@ def test_stimulation_change_cost_matches_the_batch_recomputation() -> None:
     task = env.unwrapped.task
     batch = reward_terms(observations[1:, 0], observations[:-1, 2], actions, task, previous)["total"]
     assert batch == pytest.approx(np.array(rewards), abs=1e-4)  # float32 observations
-    plain_task = gym.make("fesrl/ArmHorizontal-v0").unwrapped.task
+    plain_task = gym.make("fesrl/ArmHorizontal-v0", stimulation_change_weight=0.0).unwrapped.task
     plain = reward_terms(observations[1:, 0], observations[:-1, 2], actions, plain_task)["total"]
     assert np.mean(batch) < np.mean(plain)
 

@@ -23,6 +23,7 @@ from fesrl.emulator.stimulator import ChannelOutput, PtyDeviceServer, ScienceMod
 from fesrl.stim import sciencemode1 as sm1
 from fesrl.stim import sciencemode2 as sm2
 from fesrl.stim.current import CurrentRange
+from fesrl.stim.errors import DeadmanStop, StopUnconfirmed
 from fesrl.stim.limits import StimulationLimits
 from fesrl.stim.rehastim import (
     DeviceLost,
@@ -35,6 +36,7 @@ from fesrl.stim.rehastim import (
     make_stimulator,
     stop_on_signals,
 )
+from fesrl.stim.stimulator import STOP_ATTEMPTS
 
 KINDS = ["rehastim1", "rehastim2"]
 DEVICES = {"rehastim1": ScienceMode1Device, "rehastim2": ScienceMode2Device}
@@ -99,8 +101,11 @@ def test_updates_change_the_emulators_output(kind, server):
         assert on_channels(server.output()) == expected  # the ack comes after the device applied it
         out = server.output()[CHANNELS[1] - 1]
         assert (out.pulse_width_us, out.frequency_hz) == (300, 50.0)
-        assert stim.set_intensity(np.array([0.0, 1e-6])).tolist() == [0, 8]
+        assert stim.set_intensity(np.array([0.0, 1e-6])).tolist() == [0, 0]  # off means off: under off_below
+        assert on_channels(server.output()) == [0, 0]
+        assert stim.set_intensity(np.array([0.0, 0.02])).tolist() == [0, 8]  # off_below: the motor threshold
         assert on_channels(server.output()) == [0, 8]
+        assert stim.pulse_widths_us.tolist() == [0, 300] and stim.intensity.tolist() == [0.0, 0.02]
         stim.stop()
         assert not stim.is_stimulating and on_channels(server.output()) == [0, 0]
         with pytest.raises(StimulatorStateError, match="before start"):
@@ -139,7 +144,7 @@ def test_unsafe_requests_never_exceed_the_limits_on_the_device(kind, server, rec
     assert len(seen) > 10 and np.all(seen <= np.array(top)) and np.all(seen >= 0)
 
 
-def test_silent_device_times_out_quickly_and_is_stopped(kind, server):
+def test_silent_device_times_out_quickly_and_its_stop_is_not_claimed(kind, server):
     with connect(kind, server) as stim:
         stim.start()
         stim.set_intensity(np.array([0.5, 0.5]))
@@ -147,12 +152,28 @@ def test_silent_device_times_out_quickly_and_is_stopped(kind, server):
         start = time.monotonic()
         with pytest.raises(StimulatorTimeout) as caught:
             stim.set_intensity(np.array([0.6, 0.6]))
-        assert time.monotonic() - start < 3 * TIMEOUT_S + 0.2  # the ack wait, then the stop's ack wait
+        assert time.monotonic() - start < (1 + STOP_ATTEMPTS) * TIMEOUT_S + 0.3  # the ack wait, then the stop's tries
         assert "\n" not in str(caught.value) and server.device_path in str(caught.value)
-        assert not stim.is_stimulating and on_channels(server.output()) == [0, 0]  # the stop went through
+        assert not stim.is_stimulating and not stim.stop_confirmed  # the host stopped sending, but nothing proves it
+        with pytest.raises(StopUnconfirmed, match="EMERGENCY SWITCH") as unconfirmed:
+            stim.stop()
+        assert "\n" not in str(unconfirmed.value)
         server.silent = False
+        stim.stop()  # acknowledged now
+        assert stim.stop_confirmed
         stim.start()  # recoverable once the device answers again
         assert stim.set_intensity(np.array([1.0, 1.0])).tolist() == [40, 30]
+
+
+def test_a_stop_that_is_never_acknowledged_is_raised_by_close(kind, server):
+    stim = connect(kind, server)
+    stim.start()
+    stim.set_intensity(np.array([0.5, 0.5]))
+    server.silent = True
+    with pytest.raises(StopUnconfirmed, match="did not acknowledge the stop"):
+        stim.close()
+    with pytest.raises(StopUnconfirmed):  # and stays so once closed: never reported as stopped
+        stim.stop()
 
 
 def test_connecting_to_a_silent_device_times_out(kind, server):
@@ -164,47 +185,145 @@ def test_connecting_to_a_silent_device_times_out(kind, server):
 
 
 def test_device_closed_mid_session_raises_device_lost(kind, server):
+    stim = connect(kind, server)
+    stim.start()
+    stim.set_intensity(np.array([0.5, 0.5]))
+    server.close()  # the cable is pulled
+    with pytest.raises(DeviceLost) as caught:
+        stim.set_intensity(np.array([0.5, 0.5]))
+    message = str(caught.value)
+    assert "\n" not in message and "connection lost" in message and server.device_path in message
+    assert not stim.is_stimulating
+    with pytest.raises(DeviceLost):
+        stim.start()
+    with pytest.raises(StopUnconfirmed, match="connection lost"):  # it was stimulating: nothing proves it stopped
+        stim.stop()
+    with pytest.raises(StopUnconfirmed):  # nor does closing the port
+        stim.close()
+    assert not stim.stop_confirmed
+
+
+def test_device_closed_while_stopped_is_only_logged_on_close(kind, server):
     with connect(kind, server) as stim:
         stim.start()
-        stim.set_intensity(np.array([0.5, 0.5]))
-        server.close()  # the cable is pulled
-        with pytest.raises(DeviceLost) as caught:
-            stim.set_intensity(np.array([0.5, 0.5]))
-        message = str(caught.value)
-        assert "\n" not in message and "connection lost" in message and server.device_path in message
-        assert not stim.is_stimulating
-        with pytest.raises(DeviceLost):
-            stim.start()
-    # close() logged the failed stop instead of raising
+        stim.stop()
+        server.close()
+    assert stim.stop_confirmed  # close() logged the failed stop: the device had acknowledged being stopped
 
 
 def test_session_limit_stops_without_the_host(kind, server):
-    with connect(kind, server, max_session_s=0.4) as stim:
+    with connect(kind, server, max_session_s=0.4, deadman_s=1.0) as stim:
         stim.start()
         stim.set_intensity(np.array([0.5, 0.5]))
         assert wait_until(lambda: on_channels(server.output()) == [0, 0], 1.0) < 0.6
-        with pytest.raises(SessionLimitReached, match=r"max_session_s=0\.4 s"):
+        with pytest.raises(SessionLimitReached, match=r"max_session_s=0\.4 s of stimulation"):
             stim.set_intensity(np.array([0.5, 0.5]))
         with pytest.raises(SessionLimitReached):
             stim.start()
+        assert stim.session_budget_left_s == 0.0 and stim.stimulated_s >= 0.4
+
+
+def test_the_session_budget_counts_stimulation_time_only(kind, server):
+    with connect(kind, server, max_session_s=60.0) as stim:
+        assert stim.stimulated_s == 0.0 and stim.session_budget_left_s == 60.0
+        stim.start()
+        for _ in range(10):  # 0.2 s at 0 mA (started, nothing delivered): not stimulation
+            stim.set_intensity(np.array([0.0, 0.01]))
+            time.sleep(0.02)
+        assert stim.stimulated_s == 0.0
+        stim.set_intensity(np.array([0.5, 0.0]))
+        time.sleep(0.2)
+        stim.stop()
+        stimulated = stim.stimulated_s
+        time.sleep(0.2)  # stopped: the clock does not run
+        assert stim.stimulated_s == stimulated and 0.2 <= stimulated < 2.0
+        assert stim.session_budget_left_s == pytest.approx(60.0 - stimulated)
+
+
+def keep_updating(stim: Stimulator, until: threading.Event, period_s: float = 0.02) -> threading.Thread:
+    """A control loop in a thread: the same intensity every ``period_s`` until ``until`` is set."""
+
+    def loop() -> None:
+        while not until.is_set():
+            stim.set_intensity(np.array([0.5, 0.5]))
+            time.sleep(period_s)
+
+    thread = threading.Thread(target=loop, daemon=True)
+    thread.start()
+    return thread
+
+
+DEADMAN_S = 0.3
+TICK_S = 0.02
+"""The dead-man's bound: the output is 0 mA within ``deadman_s`` + one supervisor tick + the stop's round trip; the
+assertions allow ``DEADMAN_MARGIN_S`` on top for this shared 2-core machine."""
+DEADMAN_MARGIN_S = 0.25
+
+
+def last_update_time(recorder: Recorder) -> float:
+    return max(t for t, currents in recorder.events if currents != [0, 0])
+
+
+def test_a_hung_loop_is_stopped_by_the_dead_man(kind, server, recorder):
+    """The main thread stops updating (blocked in a sleep: the hung ``act``, a stalled log): the emulator's output
+    goes to 0 mA within deadman_s plus a tick, and the next call says why."""
+    with connect(kind, server, deadman_s=DEADMAN_S) as stim:
+        stim.start()
+        for _ in range(30):  # 0.6 s at 50 Hz
+            stim.set_intensity(np.array([0.6, 0.6]))
+            time.sleep(TICK_S)
+        last_sent = time.monotonic()
+        stopped_after = wait_until(lambda: on_channels(server.output()) == [0, 0], 2.0)
+        assert DEADMAN_S - 0.05 < time.monotonic() - last_sent
+        assert stopped_after < DEADMAN_S + TICK_S + DEADMAN_MARGIN_S
+        assert not stim.is_stimulating and stim.stop_confirmed
+        with pytest.raises(DeadmanStop, match=r"no update for \d+ ms \(deadman_s=0\.3 s\).*acknowledged"):
+            stim.set_intensity(np.array([0.6, 0.6]))
+        stim.start()  # a new start works again
+        assert stim.set_intensity(np.array([0.5, 0.5])).tolist() == ([24, 18] if kind == "rehastim1" else [25, 19])
+
+
+def test_the_dead_man_stops_even_while_the_main_thread_holds_nothing_and_waits(kind, server):
+    """The main thread blocked for good (waiting on an event that never comes) after its last update."""
+    with connect(kind, server, deadman_s=DEADMAN_S) as stim:
+        stim.start()
+        stim.set_intensity(np.array([0.6, 0.6]))
+        blocked = threading.Event()
+        started = time.monotonic()
+        blocked.wait(DEADMAN_S + TICK_S + DEADMAN_MARGIN_S)  # the main thread does nothing meanwhile
+        assert on_channels(server.output()) == [0, 0], time.monotonic() - started
+
+
+def test_a_live_loop_is_never_stopped_by_the_dead_man(kind, server, recorder):
+    with connect(kind, server, deadman_s=DEADMAN_S) as stim:
+        stim.start()
+        done = threading.Event()
+        thread = keep_updating(stim, done)
+        time.sleep(1.0)
+        done.set()
+        thread.join()
+        assert stim.is_stimulating and on_channels(server.output()) == ([24, 18] if kind == "rehastim1" else [25, 19])
+        assert all(currents != [0, 0] for t, currents in recorder.events[1:])
 
 
 @pytest.mark.parametrize("kind", ["rehastim2"])
-def test_rehastim2_keep_alive_holds_stimulation_while_the_host_is_idle(kind, server, recorder):
+def test_rehastim2_keep_alive_stops_with_the_loop_and_the_output_goes_to_zero(kind, server, recorder):
+    """The opposite of the old keep-alive test: a host that is idle (the loop hung) sends no keep-alive once the
+    loop's last update is older than deadman_s, and the output is 0 mA."""
     device = server.device
-    with connect(kind, server) as stim:
+    with connect(kind, server) as stim:  # the default deadman_s
         stim.start()
         stim.set_intensity(np.array([0.5, 0.5]))
         idle_from = time.monotonic()
-        time.sleep(3.2)
-        assert on_channels(server.output()) == [25, 19]
-        # The emulator reports changes only: the last one set the requested currents and none came while the host
-        # was idle (a watchdog stop would show as a change to [0, 0]).
-        assert recorder.events and recorder.events[-1][1] == [25, 19]
-        assert [t for t, _ in recorder.events if t >= idle_from + 0.5] == []
+        time.sleep(1.5)  # longer than the device's own 1.2 s watchdog
+        assert on_channels(server.output()) == [0, 0]
+        assert recorder.events[-1][1] == [0, 0]
+        stopped_at = recorder.events[-1][0]
+        assert stopped_at - idle_from < stim.deadman_s + TICK_S + DEADMAN_MARGIN_S  # the host's stop, not the device's
         assert device.watchdog_expiries == 0
         keep_alives = [t for t, m in device.history if isinstance(m, sm2.Watchdog) and t >= idle_from]
-        assert len(keep_alives) >= 8 and max(np.diff(keep_alives)) < 0.5
+        assert all(t - idle_from <= stim.deadman_s for t in keep_alives)
+        assert isinstance(device.history[-1][1], sm2.StopChannelListMode)
 
 
 @pytest.mark.parametrize("kind", ["rehastim2"])
@@ -239,7 +358,9 @@ CHILD = textwrap.dedent(
             stim.set_intensity(np.array([1.0]))
             try:
                 print("ready", flush=True)  # inside the try: the signal may come at once
-                time.sleep(30)
+                for _ in range(1500):  # a live control loop at 50 Hz for 30 s, else the dead-man stops it
+                    stim.set_intensity(np.array([1.0]))
+                    time.sleep(0.02)
             finally:
                 print("finally ran, stimulating:", stim.is_stimulating, flush=True)
     except KeyboardInterrupt:
@@ -274,7 +395,7 @@ def test_rehastim2_device_stops_within_1_3_s_of_the_host_being_killed(kind, serv
     finally:
         proc.kill()
         proc.communicate()
-    assert 0.8 < stopped_after_s < 1.3  # the last keep-alive was at most 0.35 s before the kill
+    assert 0.8 < stopped_after_s < 1.3  # the last update was at most 0.02 s before the kill
     assert device.watchdog_expiries == 1
 
 

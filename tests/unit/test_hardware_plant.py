@@ -48,7 +48,15 @@ class Stimulator:
         self.starts += 1
         self.is_stimulating = True
 
-    def set_intensity(self, intensity: np.ndarray) -> np.ndarray:
+    @property
+    def intensity(self) -> np.ndarray:
+        return self.sent[-1] if self.sent and self.is_stimulating else np.zeros(1)
+
+    @property
+    def pulse_widths_us(self) -> np.ndarray:
+        return np.where(self.intensity > 0, 300, 0)
+
+    def set_intensity(self, intensity: np.ndarray, dt_s: float | None = None) -> np.ndarray:
         if self.fail:
             raise OSError("port vanished\nsecond line")
         self.sent.append(np.asarray(intensity))
@@ -341,10 +349,10 @@ def test_an_operator_stop_mid_hold_ends_it_at_the_next_tick():
     plant.reset(np.random.default_rng(0), randomize=False)
     send = stim.set_intensity
 
-    def send_then_stop(intensity: np.ndarray) -> np.ndarray:
+    def send_then_stop(intensity: np.ndarray, dt_s: float | None = None) -> np.ndarray:
         if len(stim.sent) == 2:
             event.set()
-        return send(intensity)
+        return send(intensity, dt_s)
 
     stim.set_intensity = send_then_stop  # type: ignore[method-assign]
     with pytest.raises(OperatorStop):

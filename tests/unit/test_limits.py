@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from fesrl.stim.limits import SafetyGate, StimulationLimits, clamp_intensity
+from fesrl.stim.limits import OFF_BELOW, SafetyGate, StimulationLimits, clamp_intensity
 
 ANY_FLOAT = st.floats(allow_nan=True, allow_infinity=True, width=64)
 ANY_REQUEST = st.one_of(
@@ -18,7 +18,7 @@ ANY_REQUEST = st.one_of(
 )
 
 
-@given(request=ANY_REQUEST, ceiling=st.floats(min_value=0.01, max_value=1.0))
+@given(request=ANY_REQUEST, ceiling=st.floats(min_value=0.03, max_value=1.0))
 def test_gate_output_is_finite_and_within_limits(request: object, ceiling: float) -> None:
     gate = SafetyGate(3, StimulationLimits(max_intensity=ceiling))
     out = gate.apply(request, 0.1)
@@ -26,6 +26,28 @@ def test_gate_output_is_finite_and_within_limits(request: object, ceiling: float
     assert np.all(np.isfinite(out))
     assert np.all(out >= 0.0)
     assert np.all(out <= ceiling)
+    assert np.all((out == 0.0) | (out >= OFF_BELOW))  # off means off: nothing between 0 and off_below
+
+
+def test_off_below_is_zero_and_at_off_below_is_on() -> None:
+    gate = SafetyGate(3)
+    assert gate.apply([1e-6, OFF_BELOW * 0.999, OFF_BELOW], 0.1).tolist() == [0.0, 0.0, OFF_BELOW]
+    assert SafetyGate(1, StimulationLimits(off_below=0.0)).apply([1e-6], 0.1).tolist() == [1e-6]
+
+
+def test_a_slow_slew_can_still_switch_a_channel_on() -> None:
+    gate = SafetyGate(1, StimulationLimits(max_slew_per_s=0.05))  # 0.005 per 0.1 s step: under off_below
+    assert gate.apply([0.5], 0.1).tolist() == [OFF_BELOW]  # switching on: to off_below, the motor threshold
+    assert gate.apply([0.5], 0.1)[0] == pytest.approx(OFF_BELOW + 0.005)
+
+
+def test_per_channel_slew_rates() -> None:
+    gate = SafetyGate(2, StimulationLimits(max_slew_per_s=(1.0, 2.0)))
+    assert gate.apply([1.0, 1.0], 0.1).tolist() == pytest.approx([0.1, 0.2])
+    with pytest.raises(ValueError, match="max_slew_per_s"):
+        StimulationLimits(max_slew_per_s=(1.0, -1.0))
+    with pytest.raises(ValueError, match="off_below"):
+        StimulationLimits(max_intensity=0.01)
 
 
 @given(requests=st.lists(st.lists(ANY_FLOAT, min_size=2, max_size=2), min_size=1, max_size=20))
@@ -35,8 +57,8 @@ def test_slew_limit_bounds_every_change_except_stops(requests: list[list[float]]
     for request in requests:
         out = gate.apply(request, 0.05)
         assert np.all(out <= np.array([0.8, 0.5]))
-        if np.any(out > 0):
-            assert np.all(np.abs(out - previous) <= 0.1 + 1e-12)
+        if np.any(out > 0):  # a channel may always fall to off (a stop); every other change is bounded
+            assert np.all((out == 0.0) | (np.abs(out - previous) <= 0.1 + 1e-12))
         previous = out
 
 

@@ -13,7 +13,13 @@ frequency_hz: 50.0           # stimulation frequency (Hz), on the device's 0.5 m
 ack_timeout_s: 0.5           # each command's acknowledgement must arrive within this (s)
 max_intensity: 1.0           # safety gate: normalised ceiling per channel, in (0, 1]
 max_slew_per_s: 2.0          # safety gate: largest intensity change per s (null: none)
-max_session_s: 1800.0        # stimulation stops and the session ends after this long (s)
+max_slew_ma_per_s: null      # safety gate: largest current change per s per channel (mA/s; null: none); the tighter
+                             # of the two holds (2.0/s over the default 10-40 mA range is 60 mA/s)
+off_below: 0.02              # an intensity under this is off, 0 mA (docs/safety.md "Limits")
+max_session_s: 1800.0        # stimulation time (s with any channel above 0 mA) after which stimulation ends
+deadman_s: 0.45              # stop stimulation when the control loop sent no update for this long (s), at most 1
+max_charge_per_phase_uc: 30.0  # per-channel ceiling on current_max_ma x pulse_width_us / 1000 (uC; docs/safety.md)
+allow_high_charge: false     # true: explicit override to set max_charge_per_phase_uc above 30 uC
 emulator:                    # `fesrl emulate`: the emulated person behind this device (fesrl.emulator.command.PersonConfig)
   person: null               # null: the legacy person below; or a person preset (nominal, population) with its
                              # recruitment over intensity (current_min_ma..current_max_ma at pulse_width_us) and
