@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import math
 import threading
-import time
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -37,6 +36,8 @@ STALL_GRACE_S = 0.02
 """After such a tick, the reader gets this long (s: two reads at the default 100 Hz), plus as long as the tick was
 late (``MAX_STALL_GRACE_S`` at most: the sensor link's far end may have been paused as long), to deliver a new angle
 before the staleness check runs: the check then judges the sensor, not the host's pause (``docs/realtime.md``)."""
+READING_POLL_S = 0.002
+"""How often a wait for a new angle sample looks for one (s)."""
 MAX_STALL_GRACE_S = 0.2
 """The most a host pause extends the grace (s): a dead sensor stops stimulation at most this + ``STALL_GRACE_S`` after
 a paused tick."""
@@ -271,12 +272,12 @@ class HardwarePlant:
     def _await_reading_after(self, time_s: float, timeout_s: float = 1.0) -> None:
         """Wait (at most ``timeout_s`` s) for a sample taken after ``time_s``: the reader thread was held up too
         while the collection ran, and the first tick must not find that stale sample."""
-        deadline_s = time.monotonic() + timeout_s
-        while time.monotonic() < deadline_s:
+        deadline_s = self.clock.now() + timeout_s
+        while self.clock.now() < deadline_s:
             sample = self._newest()  # a reader that failed stops stimulation and raises HardwareError
             if sample is not None and sample.time_s >= time_s:
                 return
-            time.sleep(0.002)
+            self.clock.sleep(READING_POLL_S)
 
     def _newest(self) -> AngleSample | None:
         try:

@@ -111,6 +111,10 @@ class FixedRateClock:
         """The clock's current time in s (monotonic)."""
         return self._now()
 
+    def sleep(self, duration_s: float) -> None:
+        """Sleep ``duration_s`` s on this clock's sleep (injected in tests)."""
+        self._sleep(duration_s)
+
     def elapsed_s(self) -> float:
         """Seconds since ``start()``."""
         return self._now() - self._start_s
