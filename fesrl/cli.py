@@ -18,31 +18,34 @@ from hydra.errors import HydraException, MissingConfigException
 from omegaconf import DictConfig
 from omegaconf.errors import OmegaConfBaseException
 
+from fesrl.cli_help import groups_help
 from fesrl.config import ConfigError, NothingToDo
-from fesrl.plants.hardware import HardwareError, OperatorStop
-from fesrl.termination import EXIT_TERMINATED, Terminated, raise_on_sigterm, sigterm_raises
+from fesrl.plants.hardware import HardwareError, OperatorStop, UnconfirmedStop
+from fesrl.termination import EXIT_STOP_UNCONFIRMED, EXIT_TERMINATED, Terminated, raise_on_sigterm, sigterm_raises
 
-COMMANDS = ("run", "train", "eval", "tune")
+COMMANDS = ("run", "train", "eval", "tune", "threshold")
 REPORT = "report"
 EMULATE = "emulate"
 RECOVER = "recover"
+EXPORT = "export"
 EXIT_HARDWARE_ERROR = 1
 USAGE = f"""usage: fesrl {{{",".join(COMMANDS)}}} [-m] [key=value ...] [--cfg job] [--help]
        fesrl report [--out DIR] RUN_OR_MULTIRUN_DIR... [--help]
        fesrl emulate stimulator=rehastim1|rehastim2 [stimulator.emulator.KEY=VALUE ...]
        fesrl recover FILE_OR_DIR...
+       fesrl export RUN_OR_SWEEP_DIR... --format csv|parquet|mat [--out DIR]
 
   run     prepare the default controller (tune or train), evaluate it, print a results table
   train   train a controller (controller=pid tunes it)
   eval    evaluate a controller on the scenario's test trajectories (or task.trajectory=<file.csv>)
   tune    tune PID gains by CMA-ES
+  threshold  scenario=real: measure each channel's motor threshold and tolerated level (thresholds.json)
   report  compare the runs in run/multirun directories over seeds: report.md with tables, paired tests, figures
   emulate an emulated person behind an emulated RehaStim and two BNO055 IMUs on ptys, for scenario=real
   recover make the MCAP logs of a killed run complete (any MCAP reader, Foxglove, opens them); keeps <file>.partial
+  export  every episode as tidy tables (one row per step) with the run's metrics and metadata: CSV, Parquet, MATLAB
 
-groups: scenario=vertical|horizontal|cycling|real  controller=sac_gru|sac_mlp|pid  stimulator=sim|rehastim1|rehastim2
-        profile=quick|paper
-sweeps: -m ... hydra/launcher=joblib (local, 2 jobs at once) | submitit_slurm (SLURM) | submitit_local
+{groups_help()}
 examples: fesrl run; fesrl eval controller=pid scenario=horizontal; fesrl tune -m seed=0,1,2;
           fesrl run -m seed=0,1 hydra/launcher=joblib; fesrl report outputs/multirun/run/<time>
 """
@@ -177,11 +180,12 @@ def terminated(cfg: DictConfig | None = None, run_dir: Path | None = None) -> No
 @hydra.main(version_base="1.3", config_path="configs", config_name="config")
 def hydra_entry(cfg: DictConfig) -> None:
     from fesrl.experiment import execute
+    from fesrl.live.session import serving
 
     run_dir = Path(HydraConfig.get().runtime.output_dir)
     lock([run_dir] + ([Path(str(cfg.resume))] if cfg.resume is not None else []))  # -m jobs; held already otherwise
     try:
-        with sigterm_raises():  # a launcher's job (SLURM via submitit) does not come through main()
+        with sigterm_raises(), serving(cfg):  # a launcher's job (SLURM via submitit) does not come through main()
             execute(cfg, run_dir)
     except Terminated:  # SIGTERM, from a scheduler (SLURM preemption) or kill: like Ctrl-C, with its own code
         terminated(cfg, Path(str(cfg.resume)) if cfg.resume is not None else run_dir)
@@ -189,6 +193,9 @@ def hydra_entry(cfg: DictConfig) -> None:
         fail(str(error))
     except NothingToDo as note:  # a -m job (no precheck): its .hydra/ is written, its resumed directory untouched
         nothing_to_do(note)
+    except UnconfirmedStop as error:  # the stimulator never acknowledged a stop: it may still stimulate
+        print(f"fesrl: error: {error}", file=sys.stderr)
+        raise SystemExit(EXIT_STOP_UNCONFIRMED) from None
     except OperatorStop as error:  # a key on the terminal: stimulation is off, logs are closed
         print(f"fesrl: {error}{session_hint(cfg, run_dir)}", file=sys.stderr)
         raise SystemExit(130) from None
@@ -216,8 +223,11 @@ def main(argv: list[str] | None = None) -> None:
     if command == RECOVER:
         recover(rest)
         return
+    if command == EXPORT:
+        export(rest)
+        return
     if command not in COMMANDS:
-        fail(f"unknown command {command!r}; choose one of: {', '.join((*COMMANDS, REPORT, EMULATE, RECOVER))}")
+        fail(f"unknown command {command!r}; choose one of: {', '.join((*COMMANDS, REPORT, EMULATE, RECOVER, EXPORT))}")
     raise_on_sigterm()
     try:
         start(command, rest)
@@ -267,6 +277,19 @@ def report(args: list[str]) -> None:
 
     try:
         report_command(args)
+    except ConfigError as error:
+        fail(str(error))
+
+
+def export(args: list[str]) -> None:
+    """``fesrl export``: no Hydra (it takes directories); a bad path, format or log is one line and exit code 2."""
+    from fesrl.export.command import export_command
+
+    if any(a in ("-h", "--help") for a in args):
+        print(USAGE)
+        raise SystemExit(0)
+    try:
+        export_command(args)
     except ConfigError as error:
         fail(str(error))
 

@@ -79,6 +79,82 @@ class ExperimentConfig:
     """``train``/``run``: a previous run directory to continue from."""
     command: str = "run"
     """Set by the ``fesrl <command>`` entry point."""
+    session: SessionConfig = field(default_factory=lambda: SessionConfig())
+    """``scenario=real``: the operator's session (go-ahead, rests, thresholds, IMU check, subject record)."""
+    live: LiveConfig = field(default_factory=lambda: LiveConfig())
+    """The live view (Foxglove WebSocket) and the terminal status line (``fesrl.live``; docs/live_view.md)."""
+
+
+@dataclass
+class LiveConfig:
+    """``live``: watching a run as it happens (``fesrl.live``)."""
+
+    enabled: Any = choice(None, None, True, False)  # noqa: RUF009
+    """null: on for ``scenario=real`` (devices, emulator, simulated person), off otherwise; true/false to choose."""
+    host: str = "127.0.0.1"
+    """Interface to listen on; anything but loopback (e.g. ``0.0.0.0``) is an explicit override, with a warning."""
+    port: int = number(8765, low=0, high=65535)
+    """TCP port; 0 picks a free one; a port in use falls back to a free one with a note."""
+    queue_size: int = number(1024, low=1, high=1_000_000)
+    """Messages waiting for the publishing thread; more are dropped (a slow viewer never delays a tick)."""
+    status_line: Any = choice(None, None, True, False)  # noqa: RUF009
+    """Terminal status line during episodes; null: on for ``scenario=real`` on devices when stdout is a terminal."""
+
+
+# --- the operator's session (scenario=real; fesrl.session) ----------------------------------------------------
+
+
+@dataclass
+class SubjectConfig:
+    """``session.subject``: who is stimulated with what; no personal data beyond ``id`` (``fesrl.session.subject``)."""
+
+    id: str | None = None
+    """A pseudonymous id (letters, digits, ``-`` ``_`` ``.``; 1-32 characters, no spaces: never a name)."""
+    arm: str | None = choice(None, None, "left", "right")
+    electrode_type: str | None = None
+    """e.g. ``self-adhesive hydrogel``."""
+    electrode_size: str | None = None
+    """e.g. ``50x50 mm``."""
+    placement: str | None = None
+    """e.g. ``biceps: motor point and distal third``."""
+    operator: str | None = None
+    """The operator's id (same format as ``id``)."""
+    notes: str | None = None
+
+
+@dataclass
+class ThresholdConfig:
+    """``session.threshold``: the motor-threshold and tolerance ramp per channel (``fesrl.session.thresholds``)."""
+
+    procedure: Any = strict_bool(True)  # noqa: RUF009
+    """Measure the thresholds as the session's first stimulating stage; false: ``stimulator.current_min_ma`` and
+    ``current_max_ma`` as configured."""
+    start_ma: float = at_least(0.0, 4.0)
+    """Where the ramp starts (mA, below any motor threshold)."""
+    rate_ma_s: float = positive(1.0, high=5.0)
+    """How fast the ramp rises (mA/s), in the device's current steps."""
+    margin_fraction: float = number(0.1, low=0.0, high=0.5)
+    """``current_max_ma`` is the tolerated level less this fraction (rounded down to the device's step)."""
+    from_file: str | None = None
+    """A ``thresholds.json`` (e.g. of ``fesrl threshold``) to use instead of measuring."""
+
+
+@dataclass
+class SessionConfig:
+    """``session``: the operator's session of ``scenario=real`` (``fesrl.session``)."""
+
+    go_ahead: str = choice("ask", "ask", "stdin", "auto")
+    """``ask``: a key on the terminal before every stimulating stage; ``stdin``: answers read from a pipe (a scripted
+    operator); ``auto``: given without asking (the explicit opt-out of a non-interactive run; thresholds as
+    configured)."""
+    rest_s: float = number(120.0, low=0.0, high=3600.0)
+    """Rest between stimulating stages (s; docs/safety.md); a simulated session does not rest."""
+    imu_calibration: str = choice("require", "require", "ignore")
+    """``require``: refuse to stimulate while a BNO055's CALIB_STAT is below ``imu_min_level``; ``ignore``: go on."""
+    imu_min_level: int = number(1, low=0, high=3)
+    """The lowest CALIB_STAT level (0-3) accepted for the system, gyroscope and accelerometer of each IMU."""
+    subject: SubjectConfig = field(default_factory=SubjectConfig)
+    threshold: ThresholdConfig = field(default_factory=ThresholdConfig)
 
 
 # --- scenario -------------------------------------------------------------------------------------------------
@@ -271,6 +347,8 @@ class StimulatorConfig:
     """Normalised ceiling per channel, in (0, 1]."""
     max_slew_per_s: float | None = positive(None)
     """Largest intensity change per s, or null."""
+    off_below: float = number(0.02, low=0.0, high=0.5)
+    """An intensity under this is off (0 mA), in [0, 0.5]: ``fesrl.stim.limits.OFF_BELOW``."""
 
 
 @dataclass
@@ -300,6 +378,15 @@ class RehaStimConfig(StimulatorConfig):
     frequency_hz: float = positive()
     ack_timeout_s: float = positive()
     max_session_s: float | None = positive(None)
+    """Stimulation time (s with any channel above 0 mA) after which the session's stimulation ends."""
+    deadman_s: float = positive(0.45, high=1.0)
+    """Stop stimulation when the control loop sent no update for this long (s): ``fesrl.stim.stimulator.DEADMAN_S``."""
+    max_slew_ma_per_s: float | None = positive(None)
+    """Largest current change per s per channel (mA/s), or null; with ``max_slew_per_s`` the tighter one holds."""
+    max_charge_per_phase_uc: float = positive(30.0)
+    """Per-channel charge-per-phase ceiling (uC = mA x us / 1000): ``fesrl.stim.current.MAX_CHARGE_PER_PHASE_UC``."""
+    allow_high_charge: bool = strict_bool(False)
+    """Explicit override: allow ``max_charge_per_phase_uc`` above the default 30 uC."""
     emulator: EmulatorConfig = field(default_factory=EmulatorConfig)
 
 

@@ -44,12 +44,12 @@ from fesrl.runner.build import env_kwargs, envs_across_persons, load_sac, new_sa
 from fesrl.runner.controllers import controller_kind
 from fesrl.runner.episodes import logged_episode, run_metadata
 from fesrl.runner.evaluation import evaluate, results_table
-from fesrl.runner.hardware_config import staircase_schedule
+from fesrl.runner.hardware_config import staircase_schedule, stimulation_limits
 from fesrl.runner.training import train_loop
 from fesrl.runner.tune_run import tune
+from fesrl.session.subject import active_record
 from fesrl.session_devices import MODEL_PERSON, MODEL_SCENARIO, SimulatedPerson, session_plant, timing_of
 from fesrl.session_progress import SessionProgress, read_progress, record_progress
-from fesrl.stim.limits import StimulationLimits
 
 
 def real_env(cfg: DictConfig, plant: Any, episode_s: float | None = None) -> FesEnv:
@@ -64,10 +64,7 @@ def real_env(cfg: DictConfig, plant: Any, episode_s: float | None = None) -> Fes
         defaults.training_targets,
         control_period_s=float(env_cfg.control_period_s),
         episode_s=float(env_cfg.episode_s if episode_s is None else episode_s),
-        limits=StimulationLimits(
-            float(cfg.stimulator.max_intensity),
-            None if cfg.stimulator.max_slew_per_s is None else float(cfg.stimulator.max_slew_per_s),
-        ),
+        limits=stimulation_limits(cfg),  # the driver's own limits: enforced once, on what the device is sent
         observation_bounds=defaults.observation_bounds,
         sensing=sensing,
     )
@@ -77,6 +74,41 @@ def model_env_kwargs(cfg: DictConfig, fit: ArmFit | None = None) -> dict[str, An
     """``make_env`` keyword arguments of the simulated model of the person (``MODEL_PERSON``; the fitted one when
     given)."""
     return {**env_kwargs(model_config(cfg)), **(fit.env_overrides() if fit is not None else {})}
+
+
+# --- the stages' go-ahead ---------------------------------------------------------------------------------------
+def stage_current_ma(plant: Any, intensity: float) -> tuple[float, ...]:
+    """The current per channel (mA) the session's driver delivers at ``intensity`` (at most the gate's ceiling)."""
+    from fesrl.stim.current import intensity_to_current_ma
+
+    stimulator = plant.stimulator
+    ranges = stimulator.current_ranges
+    currents = intensity_to_current_ma(np.full(len(ranges), intensity), ranges, stimulator.device)
+    return tuple(float(c) for c in currents)
+
+
+def plan_stages(cfg: DictConfig, plant: Any, stages: list[tuple[str, float, float]]) -> None:
+    """The next resets of a session's plant are these ``(name, highest intensity, duration s)`` stages, each asked
+    the go-ahead naming its highest current (``fesrl.session.stages``); nothing for a simulated person."""
+    if not hasattr(plant, "plan"):
+        return
+    from fesrl.session.console import Stage
+
+    ceiling = float(cfg.stimulator.max_intensity)
+    plant.plan([Stage(name, stage_current_ma(plant, min(level, ceiling)), duration)
+                for name, level, duration in stages])  # fmt: skip
+
+
+def evaluation_stages(cfg: DictConfig) -> list[tuple[str, float, float]]:
+    """One stage per test trajectory: ``test <name>``, up to the ceiling, for its duration."""
+    from fesrl.envs.trajectories import duration_s, test_trajectory
+    from fesrl.runner.evaluation import evaluation_trajectories
+
+    stages = []
+    for name, trajectory in evaluation_trajectories(cfg).items():
+        points = test_trajectory(MODEL_SCENARIO, trajectory) if isinstance(trajectory, str) else trajectory
+        stages.append((f"test {name}", 1.0, float(duration_s(points))))
+    return stages
 
 
 # --- the session -------------------------------------------------------------------------------------------------
@@ -99,6 +131,7 @@ def record_staircase_and_identify(
     hold_target = float(cfg.scenario.sensor.reference_angle_deg)
     trajectory = np.array([[0.0, hold_target], [duration, hold_target]])
     path = run_dir / "episodes" / "staircase.mcap"
+    plan_stages(cfg, env.plant, [("staircase", float(np.max(schedule)), duration)])
     print(f"staircase: open-loop of {duration:.0f} s on the person")
     logged_episode(env, ScheduleController(schedule), path, run_metadata(cfg, "open_loop", phase="staircase"),
                    seed=int(cfg.seed), options={"trajectory": trajectory})  # fmt: skip
@@ -181,6 +214,9 @@ def pretrain_and_finetune(cfg: DictConfig, fit: ArmFit, env: FesEnv, run_dir: Pa
     finetune_episodes = int(cfg.scenario.finetune.episodes)
     left = pretrain_episodes + finetune_episodes - agent.episodes_done
     print(f"fine-tuning on the person: {left} of {finetune_episodes} episodes of {env.episode_s:.0f} s")
+    first = finetune_episodes - left + 1
+    plan_stages(cfg, env.plant, [(f"fine-tuning episode {k} of {finetune_episodes}", 1.0, env.episode_s)
+                                 for k in range(first, finetune_episodes + 1)])  # fmt: skip
     # The person rests (stimulation off) while the agent learns between episodes; a checkpoint after each one, so
     # that a stop loses at most the episode under way.
     train_loop(cfg, env, agent, run_dir, pretrain_episodes + finetune_episodes, history["finetune"],
@@ -201,7 +237,8 @@ def train_on(cfg: DictConfig, plant: Any, run_dir: Path, progress: SessionProgre
     else:
         metrics = prepare_pid(cfg, fit, run_dir, progress)
     plant.stop()
-    return replace(metrics, scenario="real", identification=fit.as_dict(), timing=timing_of(plant))
+    return replace(metrics, scenario="real", identification=fit.as_dict(), timing=timing_of(plant),
+                   session=active_record())  # fmt: skip
 
 
 def command_train_real(cfg: DictConfig, run_dir: Path) -> RunRecord:
@@ -222,9 +259,11 @@ def real_controller(cfg: DictConfig, env: FesEnv, run_dir: Path | None = None) -
 def eval_on(cfg: DictConfig, plant: Any, run_dir: Path, trained_in: Path | None = None) -> RunRecord:
     """The test trajectories on the person; ``trained_in``: a run directory whose controller to use."""
     env = real_env(cfg, plant)
+    plan_stages(cfg, plant, evaluation_stages(cfg))
     results = evaluate(cfg, real_controller(cfg, env, trained_in), run_dir, env, after_episode=plant.stop)
     print(results_table(results, cfg.controller.name, "real"))
-    return RunRecord("eval", "real", cfg.controller.name, int(cfg.seed), eval=results, timing=timing_of(plant))
+    return RunRecord("eval", "real", cfg.controller.name, int(cfg.seed), eval=results, timing=timing_of(plant),
+                     session=active_record())  # fmt: skip
 
 
 def command_eval_real(cfg: DictConfig, run_dir: Path) -> RunRecord:
@@ -260,4 +299,34 @@ def session_progress(cfg: DictConfig, run_dir: Path) -> SessionProgress:
     return progress
 
 
-REAL_COMMANDS = {"train": command_train_real, "eval": command_eval_real, "run": command_run_real}
+def command_threshold_real(cfg: DictConfig, run_dir: Path) -> RunRecord:
+    """``fesrl threshold scenario=real``: the threshold procedure alone (``fesrl.session.thresholds``), its result in
+    ``thresholds.json`` for ``session.threshold.from_file``; no IMU is needed (the operator watches the muscle)."""
+    from fesrl.runner.hardware_config import stimulator_settings
+    from fesrl.session.console import OperatorConsole
+    from fesrl.session.subject import recording
+    from fesrl.session.threshold_stage import device_record, measure_on_device
+    from fesrl.session.thresholds import write_thresholds
+    from fesrl.session_progress import record_session
+
+    settings = stimulator_settings(cfg)
+    budget = f"stimulation budget: max_session_s={settings['max_session_s']} s"
+    with OperatorConsole(str(cfg.session.go_ahead)) as console:
+        console.watching = True
+        thresholds, used_s = measure_on_device(cfg, settings, console, lambda stage: console.go_ahead(stage, budget))
+    path = write_thresholds(run_dir, thresholds, device_record(cfg))
+    subject = OmegaConf.to_container(cfg.session.subject, resolve=True)
+    with recording(subject=subject, device=device_record(cfg), thresholds=[vars(t) for t in thresholds]):
+        record = RunRecord("threshold", "real", str(cfg.controller.name), int(cfg.seed), session=active_record())
+    record_session(run_dir, **record.session)  # type: ignore[arg-type]
+    for t in thresholds:
+        print(f"channel {t.channel}: range {t.current_min_ma:g}-{t.current_max_ma:g} mA at {t.pulse_width_us} us "
+              f"(motor threshold {t.motor_threshold_ma:g} mA, tolerated {t.tolerated_ma:g} mA; {used_s:.0f} s of "
+              "stimulation)")  # fmt: skip
+    print(f"thresholds in {path}; use them with session.threshold.from_file={path}")
+    write_record(run_dir, record)
+    return record
+
+
+REAL_COMMANDS = {"train": command_train_real, "eval": command_eval_real, "run": command_run_real,
+                 "threshold": command_threshold_real}  # fmt: skip

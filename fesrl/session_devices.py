@@ -1,7 +1,9 @@
 """The person of a ``scenario=real`` session (``fesrl.real_session``): the devices, or a simulated volunteer.
 
-``hardware_plant`` opens the RehaStim and the two BNO055 IMUs, aligns the IMUs and yields a ``HardwarePlant``,
-stopping everything after; ``q`` or Enter on the terminal (``operator_keys``), SIGINT and SIGTERM stop stimulation.
+``hardware_plant`` opens the two BNO055 IMUs (their calibration status checked), settles the thresholds, opens the
+RehaStim with them, aligns the IMUs and yields a ``HardwarePlant`` wrapped in a ``SessionPlant`` (a rest and the
+operator's go-ahead before each stage: ``fesrl.session``), stopping everything after; ``q`` on the terminal (or from a
+scripted operator: ``fesrl.session.console``), SIGINT and SIGTERM stop stimulation.
 ``stimulator=sim`` gives a ``SimulatedPerson`` instead (``session_plant`` picks), at full simulation speed.
 """
 
@@ -9,12 +11,6 @@ from __future__ import annotations
 
 import contextlib
 import json
-import os
-import select
-import sys
-import termios
-import threading
-import tty
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -26,7 +22,12 @@ from fesrl.logging.run_record import write_json_atomic
 from fesrl.plants.arm import ArmPlant
 from fesrl.plants.hardware import AngleSample, HardwareError, HardwarePlant, first_line
 from fesrl.runner.hardware_config import stimulator_settings
-from fesrl.session_progress import SessionProgress, record_progress
+from fesrl.session.console import OperatorConsole
+from fesrl.session.imu_check import calibration_problem
+from fesrl.session.stages import SessionGuard, SessionPlant
+from fesrl.session.subject import recording, subject_record
+from fesrl.session.threshold_stage import device_record, session_thresholds, simulated_thresholds, with_thresholds
+from fesrl.session_progress import SessionProgress, record_progress, record_session
 from fesrl.termination import EXIT_TERMINATED, terminate
 
 MODEL_SCENARIO = REAL_MODEL_SCENARIO
@@ -70,35 +71,6 @@ class ImuAngleSource:
         self.imu.close()
 
 
-@contextlib.contextmanager
-def operator_keys(stop_event: threading.Event) -> Iterator[None]:
-    """While inside, ``q`` or Enter on the controlling terminal sets ``stop_event`` (no-op without a TTY)."""
-    if not sys.stdin.isatty():
-        yield
-        return
-    fd = sys.stdin.fileno()
-    saved = termios.tcgetattr(fd)
-    done = threading.Event()
-
-    def watch() -> None:
-        while not done.is_set():
-            ready, _, _ = select.select([fd], [], [], 0.1)
-            if ready and os.read(fd, 1) in (b"q", b"Q", b"\n", b"\r"):
-                stop_event.set()
-                return
-
-    tty.setcbreak(fd)
-    thread = threading.Thread(target=watch, name="operator keys", daemon=True)
-    thread.start()
-    print("fesrl: press q or Enter to stop stimulation at any moment", file=sys.stderr)
-    try:
-        yield
-    finally:
-        done.set()
-        thread.join(timeout=0.5)
-        termios.tcsetattr(fd, termios.TCSADRAIN, saved)
-
-
 def _device_error_types() -> tuple[type[BaseException], ...]:
     from fesrl.sensors.bno055 import SensorError
     from fesrl.stim.rehastim import StimulatorError
@@ -107,60 +79,118 @@ def _device_error_types() -> tuple[type[BaseException], ...]:
 
 
 @contextlib.contextmanager
-def hardware_plant(cfg: DictConfig, run_dir: Path, progress: SessionProgress | None = None) -> Iterator[HardwarePlant]:
-    """Open the stimulator and the IMUs, align the IMUs, and yield the plant; everything is stopped after.
+def hardware_plant(cfg: DictConfig, run_dir: Path, progress: SessionProgress | None = None,
+                   console: OperatorConsole | None = None) -> Iterator[SessionPlant]:  # fmt: skip
+    """Open the IMUs, check their calibration and align them (the arm relaxed), settle the thresholds (the first
+    stimulating stage), open the stimulator with them, and yield the plant (a ``SessionPlant``: a go-ahead and a
+    rest before each stage); everything is stopped after.
 
-    ``progress``: what a resumed session had finished; with its IMU alignment, ``imu_alignment.json`` is reused.
-    A new alignment is recorded as finished once written. Inside, SIGINT and SIGTERM stop the stimulator first
-    (``stop_on_signals``), then raise; so does a key.
+    ``progress``: what a resumed session had finished; its thresholds and IMU alignment are reused. Inside, SIGINT
+    and SIGTERM stop the stimulator first (``stop_on_signals``), then raise; so does a key (``console``: the
+    operator's keys, by default ``session.go_ahead``'s).
     """
-    from fesrl.sensors.elbow_angle import ElbowAlignment
     from fesrl.sensors.elbow_imu import ElbowImu
     from fesrl.stim.rehastim import make_stimulator, stop_on_signals
 
+    progress = progress or SessionProgress()
     sensor = cfg.scenario.sensor
     errors = _device_error_types()
-    stop_event = threading.Event()
     try:
-        stimulator = make_stimulator(str(cfg.stimulator.name), **stimulator_settings(cfg))
-    except errors as error:
-        raise HardwareError(f"stimulator {cfg.stimulator.port}: {first_line(error)}") from error
-    plant: HardwarePlant | None = None
-    imu = ElbowImu.from_ports(str(sensor.upper_arm_port), str(sensor.forearm_port), timeout_s=float(sensor.timeout_s))
-    try:
-        with stop_on_signals(stimulator), operator_keys(stop_event):
+        with contextlib.ExitStack() as stack:
+            if console is None:
+                console = stack.enter_context(OperatorConsole(str(cfg.session.go_ahead)))
+            console.watching = True
+            settings = stimulator_settings(cfg)
+            imu = ElbowImu.from_ports(str(sensor.upper_arm_port), str(sensor.forearm_port),
+                                      timeout_s=float(sensor.timeout_s))  # fmt: skip
+            stack.callback(imu.close)
             try:
                 imu.open()
-                saved = run_dir / "imu_alignment.json"
-                if progress is not None and progress.imu_alignment:
-                    imu.alignment = ElbowAlignment.from_dict(json.loads(saved.read_text()))
-                    print(f"IMU alignment: reused from {saved} (start a new session if the IMUs were moved)")
-                else:
-                    alignment = imu.align(
-                        float(sensor.reference_angle_deg), n_samples=int(sensor.alignment_samples),
-                        axis=tuple(float(a) for a in sensor.axis),
-                    )  # fmt: skip
-                    saved.write_text(json.dumps(alignment.to_dict(), indent=2) + "\n")
-                    record_progress(run_dir, imu_alignment=True)
-                imu.start(float(sensor.rate_hz))
+                check_imu_calibration(cfg, imu, run_dir, console)
+                align_imus(cfg, imu, run_dir, progress)  # the arm relaxed, before anything stimulates it
             except errors as error:
                 raise HardwareError(f"IMU: {first_line(error)}") from error
-            plant = HardwarePlant(
-                stimulator, ImuAngleSource(imu), float(cfg.scenario.loop_period_s),
-                max_sample_age_s=float(sensor.max_sample_age_s), stop_event=stop_event,
-            )  # fmt: skip
-            yield plant
+            budget = f"stimulation budget: max_session_s={settings['max_session_s']} s"
+            thresholds, used_s = session_thresholds(cfg, run_dir, progress, console, settings,
+                                                    lambda stage: console.go_ahead(stage, budget))  # fmt: skip
+            session_settings = with_thresholds(settings, thresholds, used_s)
+            try:
+                stimulator = make_stimulator(str(cfg.stimulator.name), **session_settings)
+            except errors as error:
+                raise HardwareError(f"stimulator {cfg.stimulator.port}: {first_line(error)}") from error
+            record_session(run_dir, device=device_record(cfg, stimulator))
+            stack.enter_context(subject_recording(cfg, run_dir))
+            plant: HardwarePlant | None = None
+            try:
+                with stop_on_signals(stimulator):
+                    try:
+                        imu.start(float(sensor.rate_hz))
+                    except errors as error:
+                        raise HardwareError(f"IMU: {first_line(error)}") from error
+                    plant = HardwarePlant(
+                        stimulator, ImuAngleSource(imu), float(cfg.scenario.loop_period_s),
+                        max_sample_age_s=float(sensor.max_sample_age_s), stop_event=console.stop_event,
+                    )  # fmt: skip
+                    ceilings = tuple(float(r.current_max_ma) for r in session_settings["current_ranges"])
+                    guard = SessionGuard(console, stimulator, float(cfg.session.rest_s), ceilings)
+                    if used_s > 0 or (not progress.thresholds and thresholds[0].source == "operator"):
+                        guard.stage_ended()  # the threshold stage stimulated: rest before the next one
+                    yield SessionPlant(plant, guard)
+            finally:
+                if plant is not None:
+                    plant.close()
+                else:
+                    with contextlib.suppress(*errors):
+                        stimulator.close()
     except SystemExit as error:  # stop_on_signals' SIGTERM: the stimulator is stopped; end like any SIGTERM
         if error.code != EXIT_TERMINATED:
             raise
         terminate()
-    finally:
-        if plant is not None:
-            plant.close()
-        else:
-            with contextlib.suppress(*errors):
-                stimulator.close()
-            imu.close()
+
+
+def align_imus(cfg: DictConfig, imu: Any, run_dir: Path, progress: SessionProgress) -> None:
+    """Align the IMUs at ``scenario.sensor.reference_angle_deg`` (``imu_alignment.json``, written atomically), or
+    reuse a resumed session's alignment."""
+    from fesrl.sensors.elbow_angle import ElbowAlignment
+
+    sensor = cfg.scenario.sensor
+    saved = run_dir / "imu_alignment.json"
+    if progress.imu_alignment and saved.is_file():
+        imu.alignment = ElbowAlignment.from_dict(json.loads(saved.read_text()))
+        print(f"IMU alignment: reused from {saved} (start a new session if the IMUs were moved)")
+        return
+    alignment = imu.align(float(sensor.reference_angle_deg), n_samples=int(sensor.alignment_samples),
+                          axis=tuple(float(a) for a in sensor.axis))  # fmt: skip
+    write_json_atomic(saved, alignment.to_dict())
+    record_progress(run_dir, imu_alignment=True)
+
+
+def check_imu_calibration(cfg: DictConfig, imu: Any, run_dir: Path, console: OperatorConsole) -> None:
+    """Refuse (``HardwareError``, one line) to go on while a BNO055 reports CALIB_STAT below
+    ``session.imu_min_level`` (``fesrl.session.imu_check``), unless ``session.imu_calibration=ignore``; the status
+    is recorded in ``session.json`` either way."""
+    statuses = {sensor.name: sensor.calibration_status() for sensor in (imu.upper, imu.forearm)}
+    problem = calibration_problem(statuses, int(cfg.session.imu_min_level))
+    ignored = problem is not None and cfg.session.imu_calibration == "ignore"
+    record_session(run_dir, imu_calibration={"status": statuses, "accepted": problem is None,
+                                             "overridden": ignored})  # fmt: skip
+    if problem is None:
+        console.say("IMU calibration: " + ", ".join(f"{name} {levels}" for name, levels in statuses.items()))
+    elif ignored:
+        console.say(f"warning: {problem.split(' (')[0]}; going on (session.imu_calibration=ignore)")
+    else:
+        raise HardwareError(problem)
+
+
+@contextlib.contextmanager
+def subject_recording(cfg: DictConfig, run_dir: Path) -> Iterator[None]:
+    """While inside, every episode's MCAP metadata carries the session's record of ``session.json`` (subject,
+    device, thresholds); the subject is written there first."""
+    values = OmegaConf.to_container(cfg.session.subject, resolve=True)
+    assert isinstance(values, dict)
+    record = record_session(run_dir, subject=subject_record(values))
+    with recording(**{key: record.get(key) for key in ("subject", "device", "thresholds")}):
+        yield
 
 
 class SimulatedPerson(ArmPlant):
@@ -204,9 +234,12 @@ def session_plant(cfg: DictConfig, run_dir: Path, progress: SessionProgress) -> 
     person = person_from_mapping(values)
     print(f"simulated session: {person.name} (person=...), the model is person={MODEL_PERSON}")
     write_json_atomic(run_dir / SIMULATED_PERSON_FILE, simulated_person_truth(person))
+    record_session(run_dir, device=device_record(cfg),
+                   thresholds=simulated_thresholds(person, float(cfg.stimulator.max_intensity)))  # fmt: skip
     plant = SimulatedPerson(MODEL_SCENARIO, person, random_initial_fitness=1.0)
     try:
-        yield plant
+        with subject_recording(cfg, run_dir):
+            yield plant
     finally:
         plant.close()
 

@@ -6,12 +6,16 @@ continues at the first unfinished stage instead of starting the volunteer's sess
 =================  =====================================================  ===========================================
 stage              its result                                             on resume
 =================  =====================================================  ===========================================
+thresholds         ``thresholds.json`` (``fesrl.session.thresholds``)     reused (the electrodes must not have moved)
 imu_alignment      ``imu_alignment.json``                                 reused (the IMUs must not have been moved)
 identification     ``episodes/staircase.mcap``, ``identification.json``  the fit is read back
 prepared           ``checkpoints/pretrained.pt`` or ``pid_gains.yaml``    SAC: training continues from ``latest.pt``
 finetune_episodes  ``checkpoints/latest.pt`` after each episode          fine-tuning continues after the last one
 evaluated          ``metrics.json`` with the test results                 nothing left to do
 =================  =====================================================  ===========================================
+
+``session.json`` also holds the session's ``record`` (``fesrl.session.subject``): the subject, the device, the
+thresholds and the IMUs' calibration status, updated as they become known (``record_session``).
 """
 
 from __future__ import annotations
@@ -19,10 +23,13 @@ from __future__ import annotations
 import json
 from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
+from typing import Any
 
 from fesrl.logging.run_record import write_json_atomic
 
 PROGRESS_FILE = "session.json"
+RECORD_KEY = "record"
+"""``session.json``'s key of the session's record (subject, device, thresholds), beside the stages."""
 
 
 class ProgressError(ValueError):
@@ -33,6 +40,7 @@ class ProgressError(ValueError):
 class SessionProgress:
     """The finished stages of one session (module docstring); a fresh session has none."""
 
+    thresholds: bool = False
     imu_alignment: bool = False
     identification: bool = False
     prepared: bool = False
@@ -41,7 +49,7 @@ class SessionProgress:
 
     def describe(self) -> str:
         """The finished stages in words, for the resumed session's first line."""
-        done = [name for name in ("imu_alignment", "identification", "prepared") if getattr(self, name)]
+        done = [name for name in ("thresholds", "imu_alignment", "identification", "prepared") if getattr(self, name)]
         if self.finetune_episodes:
             done.append(f"{self.finetune_episodes} fine-tuning episode(s)")
         if self.evaluated:
@@ -59,6 +67,8 @@ def read_progress(run_dir: Path) -> SessionProgress | None:
     except (OSError, ValueError) as error:
         raise ProgressError(f"{path}: unreadable ({error})") from None
     names = {f.name: f.type for f in fields(SessionProgress)}
+    if isinstance(values, dict):
+        values = {k: v for k, v in values.items() if k != RECORD_KEY}
     if not isinstance(values, dict) or set(values) - set(names):
         raise ProgressError(f"{path}: expected the keys {', '.join(names)}, got {values!r}")
     for name, value in values.items():
@@ -72,5 +82,24 @@ def record_progress(run_dir: Path, **finished: bool | int) -> SessionProgress:
     """The progress in ``run_dir`` (none yet: a fresh one) with the ``finished`` stages set, written atomically to
     ``run_dir/session.json``; returns it."""
     updated = replace(read_progress(run_dir) or SessionProgress(), **finished)
-    write_json_atomic(run_dir / PROGRESS_FILE, asdict(updated))
+    write_json_atomic(run_dir / PROGRESS_FILE, {**asdict(updated), RECORD_KEY: read_session_record(run_dir)})
+    return updated
+
+
+def read_session_record(run_dir: Path) -> dict[str, Any]:
+    """The session's record in ``run_dir/session.json`` (empty when none yet)."""
+    path = run_dir / PROGRESS_FILE
+    try:
+        values = json.loads(path.read_text()) if path.is_file() else {}
+    except (OSError, ValueError):
+        return {}
+    record = values.get(RECORD_KEY) if isinstance(values, dict) else None
+    return record if isinstance(record, dict) else {}
+
+
+def record_session(run_dir: Path, **record: Any) -> dict[str, Any]:
+    """``session.json``'s record with ``record``'s keys set (the stages kept), written atomically; returns it."""
+    updated = {**read_session_record(run_dir), **record}
+    progress = read_progress(run_dir) or SessionProgress()
+    write_json_atomic(run_dir / PROGRESS_FILE, {**asdict(progress), RECORD_KEY: updated})
     return updated

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import gc
 import math
+import signal
 import sys
 import threading
 import time
@@ -302,7 +303,8 @@ def serve(
 ) -> None:
     """``fesrl emulate``: print the device paths (the stimulator's alone on the first line), run until stopped.
 
-    Stops on SIGINT/SIGTERM (the caller maps SIGTERM to ``SystemExit``) or after ``duration_s`` s.
+    Stops on SIGINT/SIGTERM (the caller maps SIGTERM to ``SystemExit``) or after ``duration_s`` s. SIGUSR1 makes the
+    stimulator ``silent`` from then on (it still executes commands, its replies are lost: an unconfirmed stop).
     """
 
     def say(line: str) -> None:
@@ -322,6 +324,7 @@ def serve(
         gc.collect()
         gc.freeze()
         deadline = math.inf if duration_s is None else time.monotonic() + duration_s
+        signal.signal(signal.SIGUSR1, lambda *_: setattr(emulated.stimulator, "silent", True))  # a broken TX line
         try:
             while time.monotonic() < deadline:
                 time.sleep(0.05)

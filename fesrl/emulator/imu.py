@@ -98,6 +98,18 @@ class Bno055Emulator:
         """(time s, mode) for every OPR_MODE write accepted."""
         self._reset(-math.inf)
 
+    @property
+    def calib_stat(self) -> int:
+        """CALIB_STAT reported outside CONFIGMODE (2 bits each: system, gyro, accel, mag; 0 = uncalibrated)."""
+        return self._calib_stat
+
+    @calib_stat.setter
+    def calib_stat(self, value: int) -> None:
+        if not 0 <= int(value) <= 0xFF:
+            raise ValueError(f"calib_stat must be a byte, got {value}")
+        with self._lock:
+            self._calib_stat = int(value)
+
     def _reset(self, now: float) -> None:
         self._pages = [bytearray(proto.REGISTER_SPACE), bytearray(proto.REGISTER_SPACE)]
         for register, value in self._defaults.items():

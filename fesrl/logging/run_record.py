@@ -80,6 +80,8 @@ class RunRecord:
         timing: real-time loop jitter of the session's training, or of an evaluation-only session (s).
         eval_timing: real-time loop jitter of the evaluation after training on a person (s).
         wall_s: wall-clock time of the whole command (s).
+        session: ``scenario=real``: the session's record (subject, device, thresholds; ``fesrl.session.subject``);
+            optional, so schema version 1 files without it are read unchanged.
     """
 
     command: str
@@ -94,6 +96,7 @@ class RunRecord:
     timing: dict[str, Any] | None = None
     eval_timing: dict[str, Any] | None = None
     wall_s: float | None = None
+    session: dict[str, Any] | None = None
 
     def to_json(self) -> dict[str, Any]:
         """The JSON object written to ``metrics.json``."""
@@ -121,7 +124,7 @@ class RunRecord:
             train=None if data.get("train") is None else TrainingLog.from_json(data["train"]),
             tune=_object(data.get("tune")), identification=_object(data.get("identification")),
             timing=_object(data.get("timing")), eval_timing=_object(data.get("eval_timing")),
-            wall_s=_number_or_none(data.get("wall_s")),
+            wall_s=_number_or_none(data.get("wall_s")), session=_object(data.get("session")),
         )  # fmt: skip
 
 

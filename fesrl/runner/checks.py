@@ -32,9 +32,12 @@ def check(cfg: DictConfig) -> None:
     check_physics_step(cfg)
     resumed = None if cfg.resume is None else check_resume(cfg, Path(str(cfg.resume)))
     if cfg.scenario.name == "real":
+        check_session(cfg)  # first: a run that cannot get its go-ahead is refused before any device is looked at
         check_real(cfg)
     else:
         check_simulated_stimulator(cfg)
+        if cfg.command == "threshold":
+            raise ConfigError("fesrl threshold measures a person's thresholds: use it with scenario=real")
     controller_kind(cfg).check(cfg)
     evaluation_trajectories(cfg)
     episodes = int(cfg.controller.train.episodes) if cfg.controller.get("train") is not None else None
@@ -44,6 +47,31 @@ def check(cfg: DictConfig) -> None:
                 f"resume={cfg.resume}: nothing left to do: its checkpoint has {resumed.episodes_done} training "
                 f"episode(s), controller.train.episodes={episodes}; raise controller.train.episodes to train on"
             )
+
+
+def check_session(cfg: DictConfig) -> None:
+    """``session.*`` of ``scenario=real`` (``fesrl.session``): a subject record without personal data, a go-ahead
+    that can be given (``session.go_ahead=ask`` needs a terminal: this refusal comes before any device opens), a
+    thresholds file that exists, and ``fesrl threshold`` with a device and an operator."""
+    from fesrl.config import require_file
+    from fesrl.session.console import check_go_ahead_mode, stdin_is_terminal
+    from fesrl.session.subject import subject_problem
+
+    subject = OmegaConf.to_container(cfg.session.subject, resolve=True)
+    problem = subject_problem(subject if isinstance(subject, dict) else {})
+    if problem is not None:
+        raise ConfigError(problem)
+    require_file(cfg, "session.threshold.from_file")
+    hardware = cfg.stimulator.name != "sim"
+    if cfg.command == "threshold" and not hardware:
+        raise ConfigError("fesrl threshold needs a stimulator (stimulator=rehastim1|rehastim2): a simulated person's "
+                          "thresholds are its model's")  # fmt: skip
+    if cfg.command == "threshold" and cfg.session.go_ahead == "auto":
+        raise ConfigError("fesrl threshold needs an operator to mark the levels: session.go_ahead=ask (a terminal) "
+                          "or session.go_ahead=stdin (a scripted operator), not auto")  # fmt: skip
+    why = check_go_ahead_mode(str(cfg.session.go_ahead), stdin_is_terminal()) if hardware else None
+    if why is not None:
+        raise ConfigError(why)
 
 
 def check_physics_step(cfg: DictConfig) -> None:
@@ -108,8 +136,9 @@ def compare_groups(cfg: DictConfig, previous: DictConfig | None, resumed: Path, 
 
 
 REAL_RESUME_GROUPS = ("scenario.staircase", "scenario.identification", "scenario.finetune", "controller.train",
-                      "controller.tune")  # fmt: skip
-"""A resumed session keeps its recipe too: the staircase, identification, fine-tuning and budgets. The device paths
+                      "controller.tune", "session.subject", "session.threshold")  # fmt: skip
+"""A resumed session keeps its recipe too: the staircase, identification, fine-tuning and budgets, the subject and
+the threshold procedure. The device paths
 (``*port``: a re-plugged USB adapter may change them) and ``scenario.sensor.*`` may differ."""
 
 

@@ -8,11 +8,14 @@ from typing import Any
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
+from fesrl import live
 from fesrl.control.base import Controller
 from fesrl.control.rollout import EpisodeResult, run_episode
 from fesrl.envs.fes_env import FesEnv
 from fesrl.eval.metrics import group_force_percent
+from fesrl.live.status import LiveStatus
 from fesrl.logging.mcap_log import EpisodeWriter
+from fesrl.session.subject import session_metadata
 
 
 def run_metadata(cfg: DictConfig, controller: str | None = None, **extra: str) -> dict[str, str]:
@@ -22,6 +25,7 @@ def run_metadata(cfg: DictConfig, controller: str | None = None, **extra: str) -
         "controller": str(controller or cfg.controller.name),
         "seed": str(cfg.seed),
         "config": OmegaConf.to_yaml(cfg, resolve=True),
+        **session_metadata(),  # scenario=real: the subject, device and thresholds (fesrl.session.subject)
         **extra,
     }
 
@@ -75,10 +79,21 @@ def logged_episode(
 ) -> EpisodeResult:
     """Run one episode and log every step to ``path`` (MCAP); the file is finished even if the episode fails."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    with EpisodeWriter(path, metadata) as writer:
-        return run_episode(
-            env, controller, seed=seed, options=options, explore=explore, on_step=StepLogger(writer, env)
-        )
+    view, line = live.current(), live.status_line()  # this command's live view (it gets every logged message too)
+    status = LiveStatus(env, view, line, live.stage) if view is not None or line is not None else None
+    with EpisodeWriter(path, metadata, tee=view) as writer:
+        logger = StepLogger(writer, env)
+
+        def on_step(reward: float, info: dict[str, Any]) -> None:
+            logger(reward, info)
+            if status is not None:
+                status(reward, info)
+
+        try:
+            return run_episode(env, controller, seed=seed, options=options, explore=explore, on_step=on_step)
+        finally:
+            if status is not None:
+                status.close()
 
 
 def channel_fitness_percent(env: FesEnv, path: Path) -> np.ndarray:

@@ -23,11 +23,13 @@ from fesrl.logging.mcap_read import read_episode
 
 FESRL = [sys.executable, "-m", "fesrl.cli"]
 EVENT = re.compile(r"^stimulation (on|off).*monotonic ([0-9.]+) s")
-TOLERANT = ["scenario.sensor.max_sample_age_s=0.3", "scenario.sensor.alignment_samples=10", "progress=false"]
+TOLERANT = ["scenario.sensor.max_sample_age_s=0.3", "scenario.sensor.alignment_samples=10", "progress=false",
+            "session.go_ahead=auto"]
 """The hardware default staleness limit is 0.1 s; a test machine running other jobs on 2 cores can starve the IMU
 reader thread for longer than that, which (correctly) ends the session. The stale-reading stop itself is tested in
-tests/unit/test_hardware_plant.py."""
-SHORT_CALIBRATION = [*TOLERANT,
+tests/unit/test_hardware_plant.py. ``session.go_ahead=auto``: these tests are not about the go-ahead (that is
+tests/integration/test_operator_session.py, and the whole session below answers it by a scripted operator)."""
+SHORT_CALIBRATION = [*TOLERANT, "session.rest_s=0",
     "scenario.env.episode_s=4", "scenario.finetune.episodes=2", "scenario.finetune.episode_s=3",
     "scenario.staircase.levels=[0.2,0.35,0.3]", "scenario.staircase.hold_s=1", "scenario.staircase.rest_s=0.5",
     "scenario.identification.max_evaluations=12",
@@ -116,13 +118,44 @@ def stimulating_eval(protocol: str, emulator: Emulator, tmp_path: Path) -> tuple
     return proc, run_dir
 
 
+SCRIPTED_OPERATOR = [sys.executable, "-m", "fesrl.session.scripted_operator", "--motor-ma", "16",
+                     "--tolerated-ma", "40", "--"]  # fmt: skip
+"""Marks the emulated person's motor threshold (14 mA at 300 us: first contraction at 16 mA) and tolerates the
+configured ceiling (40 mA): range 16-36 mA."""
+SUBJECT = ["session.subject.id=S01", "session.subject.arm=right", "session.subject.operator=op1",
+           "session.subject.placement='biceps motor point'"]  # fmt: skip
+
+
 def test_a_whole_session_calibrates_identifies_finetunes_and_evaluates(protocol, emulator, tmp_path):
+    """The operator's whole session, every go-ahead and the threshold marks given by a scripted operator."""
     run_dir = tmp_path / "run"
     csv = trajectory_csv(tmp_path, 3.0)
-    proc = client(protocol, emulator, "run", run_dir, *SHORT_SESSION, f"task.trajectory={csv}")
-    _, err = proc.communicate(timeout=240)
+    args = [*SCRIPTED_OPERATOR, *FESRL, "run", "scenario=real", f"stimulator={protocol}", *emulator.overrides,
+            f"hydra.run.dir={run_dir}", *SHORT_SESSION, f"task.trajectory={csv}", "session.go_ahead=stdin",
+            "session.threshold.rate_ma_s=5", "session.rest_s=0.5", *SUBJECT]  # fmt: skip
+    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    out, err = proc.communicate(timeout=300)
     assert proc.returncode == 0, err[-2000:]
+    stages = [line.split(": ", 1)[1] for line in out.splitlines() if line.startswith("go-ahead given: ")]
+    assert stages == ["threshold channel 1", "staircase", "fine-tuning episode 1 of 2", "fine-tuning episode 2 of 2",
+                      "test trajectory"], out[-3000:]  # fmt: skip
+    assert "rest: " in out and "stimulation budget left" in out
+    record = json.loads((run_dir / "session.json").read_text())["record"]
+    assert record["subject"]["id"] == "S01" and record["subject"]["arm"] == "right"
+    assert record["device"]["name"] == protocol and record["device"]["port"] == emulator.stimulator_path
+    (threshold,) = record["thresholds"]
+    assert threshold["source"] == "operator" and threshold["motor_threshold_ma"] == 16.0
+    assert (threshold["current_min_ma"], threshold["current_max_ma"]) == (16.0, 36.0)
+    assert json.loads((run_dir / "thresholds.json").read_text())["channels"] == record["thresholds"]
+    for mcap in ("staircase", "finetune_0002", "eval_trajectory"):
+        metadata = read_episode(run_dir / "episodes" / f"{mcap}.mcap").metadata
+        assert json.loads(metadata["session_subject"])["id"] == "S01", mcap
+        assert json.loads(metadata["session_thresholds"]) == record["thresholds"]
+        assert json.loads(metadata["session_device"])["port"] == emulator.stimulator_path
+    on_currents = [int(line.split()[2]) for line in emulator.lines if line.startswith("stimulation on: ")]
+    assert on_currents and max(on_currents) <= 40  # never beyond the configured ceiling
     metrics = json.loads((run_dir / "metrics.json").read_text())
+    assert metrics["session"]["subject"]["id"] == "S01" and metrics["session"]["thresholds"] == record["thresholds"]
     fit = metrics["identification"]
     assert 0.02 <= fit["recruitable_fraction"] <= 1.0 and fit["rmse_deg"] < 10.0
     assert metrics["train"]["phases"] == {"pretrain": 2, "finetune": 2}
@@ -185,7 +218,7 @@ def test_a_stopped_session_resumes_at_its_first_unfinished_stage(protocol, emula
     resumed = client(protocol, emulator, "run", tmp_path / "again", *session, f"resume={run_dir}")
     out, err = resumed.communicate(timeout=240)
     assert resumed.returncode == 0, err[-2000:]
-    for reused in ("IMU alignment: reused", "identification: reused", "training: continues from"):
+    for reused in ("thresholds: reused", "IMU alignment: reused", "identification: reused", "training: continues from"):
         assert reused in out, out[-2000:]
     assert "staircase: open-loop" not in out and "pretrain episode" not in out
     assert (run_dir / "episodes" / "staircase.mcap").stat().st_mtime_ns == staircase  # not recorded again
@@ -227,9 +260,10 @@ def test_closing_the_emulator_ends_the_session_with_one_line_and_a_complete_log(
     proc, run_dir = stimulating_eval(protocol, emulator, tmp_path)
     emulator.close()
     _, err = proc.communicate(timeout=30)
-    assert proc.returncode == 1
+    assert proc.returncode == 3  # the device vanished while stimulating: no stop can be proven (docs/safety.md)
     lines = [line for line in err.splitlines() if line.strip()]
     assert lines[-1].startswith("fesrl: error: ") and "Traceback" not in err, err[-2000:]
+    assert "EMERGENCY SWITCH" in lines[-1]
     episode = read_episode(run_dir / "episodes" / "eval_trajectory.mcap")
     assert episode.complete and len(episode.time_s) >= 5
 
@@ -303,7 +337,7 @@ def test_identification_through_the_devices_recovers_the_emulated_persons_arm(tm
     with EmulatedPerson("rehastim2", person) as emulated:
         with initialize_config_module(config_module="fesrl.configs", version_base="1.3"):
             cfg = compose("config", [*emulated.client_overrides().split(), "scenario=real", "stimulator=rehastim2",
-                                     "controller=pid", "command=train", *TOLERANT[:1],
+                                     "controller=pid", "command=train", *TOLERANT[:1], "session.go_ahead=auto",
                                      "scenario.staircase.levels=[0.3,0.35,0.4,0.45,0.35]",
                                      "scenario.staircase.hold_s=1.5",
                                      "scenario.identification.max_evaluations=120"])  # fmt: skip

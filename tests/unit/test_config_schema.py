@@ -110,3 +110,16 @@ def test_the_cli_defaults_each_pairing_gives(overrides: list[str], expected: dic
 
     cfg = composed(*overrides)
     assert {key: OmegaConf.select(cfg, key) for key in expected} == expected
+
+
+def test_gym_make_and_fesrl_run_share_the_reward_defaults() -> None:
+    """``make_env`` (behind ``gym.make``) and the CLI's scenario schema give the same reward settings."""
+    import inspect
+
+    from fesrl.config_schema import EnvConfig
+    from fesrl.envs.scenarios import make_env
+
+    defaults = {name: p.default for name, p in inspect.signature(make_env).parameters.items()}
+    schema = EnvConfig()
+    for key in ("stimulation_change_weight", "error_scale"):
+        assert defaults[key] == getattr(schema, key), key

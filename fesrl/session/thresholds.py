@@ -1,0 +1,196 @@
+"""The motor-threshold and tolerance procedure, per channel, on the real driver (``session.threshold``).
+
+For each channel in turn, after its go-ahead, the current rises from ``start_ma`` at ``rate_ma_s`` (default 1 mA/s:
+the device's 2 mA steps of a RehaStim 1 every 2 s, 1 mA steps of a RehaStim 2 every 1 s, so a key pressed within an
+operator's reaction time marks the level that caused what was seen) up to the channel's configured ceiling
+(``stimulator.current_max_ma`` times ``stimulator.max_intensity``), never beyond. The operator presses
+
+- ``m`` at the first visible contraction: the motor threshold (the current delivered when the key arrived);
+- ``t`` at the highest level the volunteer tolerates: the ramp stops at once;
+- any other key (``q``, Enter, ...) or Ctrl-C: stimulation stops at once and the session ends.
+
+Reaching the ceiling ends the ramp with the ceiling as the tolerated level. The channel's range is then
+``current_min_ma`` = the motor threshold and ``current_max_ma`` = the tolerated level less ``margin_fraction``
+(default 10 %), rounded down to the device's current step (``channel_range``). The result goes to
+``thresholds.json`` and ``session.json``, and a resumed session reuses it.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from fesrl.plants.hardware import HardwareError, OperatorStop
+from fesrl.session.console import EOF_KEY, OperatorConsole, Stage
+
+THRESHOLDS_FILE = "thresholds.json"
+MOTOR_KEY, TOLERANCE_KEY = "m", "t"
+
+
+@dataclass(frozen=True)
+class ChannelThreshold:
+    """One channel's measured (or configured) levels and the range set from them (mA, us).
+
+    Attributes:
+        channel: the device channel (1-8).
+        motor_threshold_ma: first visible contraction (mA).
+        tolerated_ma: highest level tolerated (mA).
+        current_min_ma, current_max_ma: the range the session stimulates in (mA).
+        pulse_width_us: the channel's pulse width (us).
+        source: ``operator`` (measured), ``configured`` (``stimulator.current_min_ma``/``current_max_ma``), or
+            ``file:<path>``.
+    """
+
+    channel: int
+    motor_threshold_ma: float
+    tolerated_ma: float
+    current_min_ma: float
+    current_max_ma: float
+    pulse_width_us: int
+    source: str
+
+
+def ramp_current_ma(elapsed_s: float, start_ma: float, rate_ma_s: float, ceiling_ma: float) -> float:
+    """The ramp's target current ``elapsed_s`` s after it started (mA), at most ``ceiling_ma`` (pure)."""
+    return min(start_ma + rate_ma_s * max(elapsed_s, 0.0), ceiling_ma)
+
+
+def channel_range(motor_ma: float, tolerated_ma: float, margin_fraction: float, step_ma: float) -> tuple[float, float]:
+    """``(current_min_ma, current_max_ma)`` from the marks: the motor threshold, and the tolerated level less the
+    margin rounded down to ``step_ma``; raises ``ValueError`` when nothing is left between them (pure)."""
+    if not (math.isfinite(motor_ma) and math.isfinite(tolerated_ma) and 0.0 < motor_ma <= tolerated_ma):
+        raise ValueError(f"need 0 < motor threshold <= tolerated level, got {motor_ma:g} and {tolerated_ma:g} mA")
+    top = math.floor(tolerated_ma * (1.0 - margin_fraction) / step_ma + 1e-9) * step_ma
+    if top <= motor_ma:
+        raise ValueError(f"the tolerated level {tolerated_ma:g} mA less its {100 * margin_fraction:g} % margin is not "
+                         f"above the motor threshold {motor_ma:g} mA: no range to stimulate in")  # fmt: skip
+    return float(motor_ma), float(top)
+
+
+def effective_ceiling_ma(current_max_ma: float, max_intensity: float, step_ma: float) -> float:
+    """The highest current the driver delivers on a channel: its ``current_max_ma`` times the gate's
+    ``max_intensity``, rounded down to ``step_ma`` (pure)."""
+    return math.floor(current_max_ma * max_intensity / step_ma + 1e-9) * step_ma
+
+
+@dataclass(frozen=True)
+class RampSettings:
+    """``session.threshold`` with the device's step and the loop's tick."""
+
+    start_ma: float
+    rate_ma_s: float
+    margin_fraction: float
+    step_ma: float
+    tick_s: float = 0.02
+    max_slew_per_s: float | None = None
+    """The driver's slew limit (normalised intensity per s): the ramp never asks for a faster rise."""
+
+
+def measure_channel(stimulator: Any, index: int, ceiling_ma: float, pulse_width_us: int, settings: RampSettings,
+                    console: OperatorConsole, clock: Callable[[], float] = time.monotonic,
+                    sleep: Callable[[float], None] = time.sleep) -> ChannelThreshold:  # fmt: skip
+    """Ramp channel ``index`` of ``stimulator`` (its range 0..``ceiling_ma``) until the operator's marks; stimulation
+    is stopped on every way out. Raises ``OperatorStop`` (a stop key, no go-ahead) or ``HardwareError``."""
+    channel = int(stimulator.channels[index])
+    n = len(stimulator.channels)
+    motor: float | None = None
+    tolerated: float | None = None
+    delivered = shown = 0.0
+    console.drain()
+    console.say(f"threshold channel {channel}: the current rises from {settings.start_ma:g} mA by "
+                f"{settings.rate_ma_s:g} mA/s up to {ceiling_ma:g} mA; press {MOTOR_KEY} at the first visible "
+                f"contraction, {TOLERANCE_KEY} at the highest tolerated level, q to stop")  # fmt: skip
+    try:
+        stimulator.start()
+        started = clock()
+        sent = 0.0
+        while True:
+            wanted = ramp_current_ma(clock() - started, settings.start_ma, settings.rate_ma_s, ceiling_ma) / ceiling_ma
+            if settings.max_slew_per_s is not None:
+                wanted = min(wanted, sent + settings.max_slew_per_s * settings.tick_s)
+            intensity = np.zeros(n)
+            intensity[index] = sent = wanted
+            delivered = float(np.asarray(stimulator.set_intensity(intensity))[index])
+            if delivered != shown:
+                console.say(f"threshold channel {channel}: {delivered:g} mA")
+                shown = delivered
+            key = console.key(0.0) if console.reads_keys else None
+            while key is not None:
+                if key == MOTOR_KEY and motor is None and delivered > 0:
+                    motor = delivered
+                    console.say(f"threshold channel {channel}: motor threshold {motor:g} mA")
+                elif key == TOLERANCE_KEY:
+                    tolerated = delivered
+                    break
+                elif key != MOTOR_KEY:  # a stop key, or the scripted operator's input ended
+                    what = "the operator's input ended" if key == EOF_KEY else f"key {key!r}"
+                    raise OperatorStop(f"threshold channel {channel}: stopped by the operator ({what}) at "
+                                       f"{delivered:g} mA; stimulation is off")  # fmt: skip
+                key = console.key(0.0)
+            if tolerated is not None:
+                break
+            if delivered >= ceiling_ma or wanted >= 1.0:
+                tolerated = delivered
+                console.say(f"threshold channel {channel}: reached the ceiling {ceiling_ma:g} mA")
+                break
+            sleep(settings.tick_s)
+    finally:
+        stimulator.stop()
+    console.say(f"threshold channel {channel}: stimulation off; tolerated {tolerated:g} mA")
+    if motor is None:
+        raise HardwareError(f"threshold channel {channel}: no motor threshold marked below the tolerated "
+                            f"{tolerated:g} mA (check the electrodes' placement); stimulation is off")  # fmt: skip
+    try:
+        low, high = channel_range(motor, tolerated, settings.margin_fraction, settings.step_ma)
+    except ValueError as error:
+        raise HardwareError(f"threshold channel {channel}: {error}") from None
+    return ChannelThreshold(channel, motor, tolerated, low, high, int(pulse_width_us), "operator")
+
+
+def measure_thresholds(stimulator: Any, ceilings_ma: Sequence[float], pulse_widths_us: Sequence[int],
+                       settings: RampSettings, console: OperatorConsole, go_ahead: Callable[[Stage], None],
+                       ) -> list[ChannelThreshold]:  # fmt: skip
+    """Every channel in turn, each after its go-ahead (``go_ahead(stage)`` raises to decline)."""
+    measured = []
+    for index, (ceiling, width) in enumerate(zip(ceilings_ma, pulse_widths_us, strict=True)):
+        channel = int(stimulator.channels[index])
+        duration = max(ceiling - settings.start_ma, 0.0) / settings.rate_ma_s
+        go_ahead(Stage(f"threshold channel {channel}", (float(ceiling),), duration))
+        measured.append(measure_channel(stimulator, index, float(ceiling), int(width), settings, console))
+    return measured
+
+
+def to_json(thresholds: Sequence[ChannelThreshold]) -> list[dict[str, Any]]:
+    return [asdict(t) for t in thresholds]
+
+
+def from_json(values: Any, where: str) -> list[ChannelThreshold]:
+    """Thresholds read back (``thresholds.json``); raises ``ValueError`` naming ``where``."""
+    try:
+        items = values["channels"] if isinstance(values, dict) else values
+        return [ChannelThreshold(**item) for item in items]
+    except (KeyError, TypeError) as error:
+        raise ValueError(f"{where}: not a thresholds file ({error})") from None
+
+
+def read_thresholds(path: Path) -> list[ChannelThreshold]:
+    import json
+
+    try:
+        return from_json(json.loads(path.read_text()), str(path))
+    except (OSError, json.JSONDecodeError) as error:
+        raise ValueError(f"{path}: unreadable ({error})") from None
+
+
+def write_thresholds(run_dir: Path, thresholds: Sequence[ChannelThreshold], device: dict[str, Any]) -> Path:
+    from fesrl.logging.run_record import write_json_atomic
+
+    path = run_dir / THRESHOLDS_FILE
+    write_json_atomic(path, {"channels": to_json(thresholds), "device": device})
+    return path
