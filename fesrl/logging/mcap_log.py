@@ -68,12 +68,15 @@ class _Layout:
     muscles: tuple[str, ...]
     reward_terms: tuple[str, ...]
     has_current: bool
+    has_pulse_width: bool = False
 
     def schemas(self) -> dict[str, bytes]:
         n_ch, n_mus = len(self.channels), len(self.muscles)
         stim = {"requested": _numbers(n_ch), "applied": _numbers(n_ch), "channel_names": _numbers(n_ch, "string")}
         if self.has_current:
             stim["current_ma"] = _numbers(n_ch)
+        if self.has_pulse_width:
+            stim["pulse_width_us"] = _numbers(n_ch)
         muscle = {"muscle_names": _numbers(n_mus, "string")} | {
             k: _numbers(n_mus) for k in ("activation", "fitness", "force_n")
         }
@@ -205,6 +208,7 @@ class EpisodeWriter:
         reward_total: float,
         reward_terms: Mapping[str, float],
         current_ma: Sequence[float] | np.ndarray | None = None,
+        pulse_width_us: Sequence[float] | np.ndarray | None = None,
     ) -> None:
         """Writes one control step on the four per-step topics.
 
@@ -222,18 +226,22 @@ class EpisodeWriter:
             reward_total: Step reward (weighted sum of the terms).
             reward_terms: Reward terms by name.
             current_ma: Delivered current per channel (mA), hardware only, shape (C,).
+            pulse_width_us: Delivered pulse width per channel (us, 0 where off), hardware only, shape (C,).
         """
         self._check_open()
         stim = {"requested": _floats(requested), "applied": _floats(applied)}
         if current_ma is not None:
             stim["current_ma"] = _floats(current_ma)
+        if pulse_width_us is not None:
+            stim["pulse_width_us"] = _floats(pulse_width_us)
         muscle = {"activation": _floats(activation), "fitness": _floats(fitness), "force_n": _floats(force_n)}
         for group, names in ((stim, channel_names), (muscle, muscle_names)):
             for key, values in group.items():
                 if len(values) != len(names):
                     raise ValueError(f"{key} has {len(values)} entries for {len(names)} names")
         layout = _Layout(
-            tuple(measured), tuple(channel_names), tuple(muscle_names), tuple(reward_terms), "current_ma" in stim
+            tuple(measured), tuple(channel_names), tuple(muscle_names), tuple(reward_terms), "current_ma" in stim,
+            "pulse_width_us" in stim,
         )
         self._check_layout(layout)
         stim_msg = {**stim, "channel_names": list(channel_names)}

@@ -49,6 +49,7 @@ class Episode:
         requested, applied: Stimulation intensity from the controller and after safety limits, (T, C).
         channel_names: Stimulation channel names, length C.
         current_ma: Delivered current (mA), (T, C); None when not logged (simulation).
+        pulse_width_us: Delivered pulse width (us, 0 where off), (T, C); None when not logged (simulation).
         activation, fitness, force_n: Muscle activation, fitness (1 = fresh) and force (N), (T, M).
         muscle_names: Muscle names, length M.
         reward_total: Step reward, (T,); reward_terms: its terms by name, each (T,).
@@ -75,6 +76,7 @@ class Episode:
     complete: bool
     sensor_time_s: np.ndarray
     sensor: dict[str, np.ndarray]
+    pulse_width_us: np.ndarray | None = None
 
 
 def _frozen(values: Any, width: int | None = None) -> np.ndarray:
@@ -163,6 +165,8 @@ def read_episode(path: str | os.PathLike[str]) -> Episode:
         applied=_frozen([s["applied"] for s in stim], n_ch),
         channel_names=channel_names,
         current_ma=_frozen([s["current_ma"] for s in stim], n_ch) if rows and "current_ma" in stim[0] else None,
+        pulse_width_us=(_frozen([s["pulse_width_us"] for s in stim], n_ch)
+                        if rows and "pulse_width_us" in stim[0] else None),
         activation=_frozen([m["activation"] for m in muscle], n_mus),
         fitness=_frozen([m["fitness"] for m in muscle], n_mus),
         force_n=_frozen([m["force_n"] for m in muscle], n_mus),

@@ -61,6 +61,7 @@ class StepLogger:
             reward_total=float(reward),
             reward_terms=info["reward_terms"],
             current_ma=info.get("current_ma"),
+            pulse_width_us=info.get("pulse_width_us"),
         )
         raw = info.get("sensor_raw")
         if raw:

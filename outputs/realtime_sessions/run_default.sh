@@ -17,7 +17,7 @@ PY=${PYTHON:-python}
 LOG=$(mktemp)
 "$PY" -m fesrl.cli emulate "stimulator=$PROTOCOL" > "$LOG" 2>&1 &
 EMULATOR=$!
-stop_emulator() { kill "$EMULATOR" 2>/dev/null; wait "$EMULATOR" 2>/dev/null; rm -f "$LOG"; }
+stop_emulator() { kill "$EMULATOR" 2>/dev/null; wait "$EMULATOR" 2>/dev/null; mkdir -p "$RUN_DIR"; mv "$LOG" "$RUN_DIR/emulator.log"; }
 trap stop_emulator EXIT
 for _ in $(seq 1 300); do
   grep -q '^overrides: ' "$LOG" && break

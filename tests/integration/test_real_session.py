@@ -168,6 +168,9 @@ def test_a_whole_session_calibrates_identifies_finetunes_and_evaluates(protocol,
     calibration = read_episode(run_dir / "episodes" / "staircase.mcap")
     assert calibration.complete and calibration.current_ma is not None
     assert calibration.current_ma.max() > 0  # the staircase really stimulated, in mA
+    on = calibration.current_ma > 0  # what was delivered: the channel's pulse width while on, 0 while off
+    assert calibration.pulse_width_us is not None and set(calibration.pulse_width_us[on]) == {300.0}
+    assert set(calibration.pulse_width_us[~on]) <= {0.0}
     assert len(calibration.sensor_time_s) > 0 and calibration.sensor_time_s[-1] > 0  # the IMUs' raw readings
     assert {"upper_qw", "forearm_qw"} <= set(calibration.sensor)
     evaluation = read_episode(run_dir / "episodes" / "eval_trajectory.mcap")
@@ -294,6 +297,7 @@ def test_a_simulated_session_runs_the_same_recipe_on_a_drawn_person_without_devi
     assert fit["rmse_deg"] < fit["initial_rmse_deg"]  # the fitted nominal model replays the drawn person better
     calibration = read_episode(run_dir / "episodes" / "staircase.mcap")
     assert calibration.complete and calibration.current_ma is None  # simulated: no device currents
+    assert calibration.pulse_width_us is None
     progress = json.loads((run_dir / "session.json").read_text())
     assert progress["identification"] and progress["prepared"] and progress["evaluated"]
     assert not progress["imu_alignment"]  # no IMUs to calibrate
