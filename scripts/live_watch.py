@@ -41,6 +41,7 @@ async def watch(host: str, port: int, connect_timeout_s: float, stop: asyncio.Ev
             await asyncio.sleep(CONNECT_RETRY_S)
     counts: dict[str, int] = {}
     subscriptions: dict[int, str] = {}
+    subscribed: set[int] = set()
     last_s: float | None = None
     longest_gap_s = 0.0
     started = time.monotonic()
@@ -55,12 +56,13 @@ async def watch(host: str, port: int, connect_timeout_s: float, stop: asyncio.Ev
             now = time.monotonic()
             if isinstance(frame, str):
                 message = json.loads(frame)
-                if message.get("op") == "advertise":
-                    new = [c for c in message["channels"] if c["topic"] not in subscriptions.values()]
+                if message.get("op") == "advertise":  # a topic whose schema changed comes back as a new channel
+                    new = [c for c in message["channels"] if c["id"] not in subscribed]
                     request = []
                     for channel in new:
                         sub_id = len(subscriptions)
                         subscriptions[sub_id] = channel["topic"]
+                        subscribed.add(channel["id"])
                         request.append({"id": sub_id, "channelId": channel["id"]})
                     if request:
                         await ws.send(json.dumps({"op": "subscribe", "subscriptions": request}))
@@ -73,7 +75,7 @@ async def watch(host: str, port: int, connect_timeout_s: float, stop: asyncio.Ev
                     longest_gap_s = max(longest_gap_s, now - last_s)
                 last_s = now
     return {"watched_s": time.monotonic() - started, "messages": counts, "total": sum(counts.values()),
-            "longest_gap_s": longest_gap_s, "topics": sorted(subscriptions.values())}  # fmt: skip
+            "longest_gap_s": longest_gap_s, "topics": sorted(set(subscriptions.values()))}  # fmt: skip
 
 
 def main() -> None:
