@@ -7,7 +7,7 @@
 # The fields a user sets: partition, timeout_min, mem_gb, cpus_per_task (and setup, account where needed).
 # A cancelled or preempted job (scancel: SIGTERM, then SIGKILL after the cluster's KillWait) keeps its last
 # checkpoint; `fesrl train resume=<job dir>` (also with -m and this launcher) continues it. Tested against a real
-# one-node SLURM: tests/integration/test_slurm.py, docs/reference/slurm.md.
+# one-node SLURM: tests/system/test_slurm.py, docs/reference/slurm.md.
 _target_: hydra_plugins.hydra_submitit_launcher.submitit_launcher.SlurmLauncher
 submitit_folder: ${hydra.sweep.dir}/.submitit/%j   # submitit's pickles and job logs (fesrl report skips it)
 partition: null         # sbatch --partition; null: the cluster's default partition

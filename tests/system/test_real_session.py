@@ -27,8 +27,8 @@ TOLERANT = ["scenario.sensor.max_sample_age_s=0.3", "scenario.sensor.alignment_s
             "session.go_ahead=auto"]
 """The hardware default staleness limit is 0.1 s; a test machine running other jobs on 2 cores can starve the IMU
 reader thread for longer than that, which (correctly) ends the session. The stale-reading stop itself is tested in
-tests/unit/test_hardware_plant.py. ``session.go_ahead=auto``: these tests are not about the go-ahead (that is
-tests/integration/test_operator_session.py, and the whole session below answers it by a scripted operator)."""
+tests/modules/test_hardware_plant.py. ``session.go_ahead=auto``: these tests are not about the go-ahead (that is
+tests/system/test_operator_session.py, and the whole session below answers it by a scripted operator)."""
 SHORT_CALIBRATION = [*TOLERANT, "session.rest_s=0",
     "scenario.env.episode_s=4", "scenario.finetune.episodes=2", "scenario.finetune.episode_s=3",
     "scenario.staircase.levels=[0.2,0.35,0.3]", "scenario.staircase.hold_s=1", "scenario.staircase.rest_s=0.5",

@@ -215,7 +215,7 @@ def test_a_client_watches_an_emulated_session_and_gets_the_steps_of_its_mcap(tmp
     import re
     import subprocess
 
-    from tests.integration.test_real_session import FESRL, TOLERANT, Emulator, trajectory_csv
+    from tests.system.test_real_session import FESRL, TOLERANT, Emulator, trajectory_csv
 
     emulator = Emulator("rehastim2")
     run_dir = tmp_path / "run"

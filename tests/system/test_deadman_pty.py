@@ -188,7 +188,7 @@ def test_the_first_tick_after_start_delivers_what_the_gate_computed_and_the_log_
 
 @pytest.mark.slow
 def test_an_unacknowledged_stop_through_the_cli_exits_3_and_names_the_emergency_switch(tmp_path):
-    from tests.integration.test_real_session import TOLERANT, Emulator, client, trajectory_csv
+    from tests.system.test_real_session import TOLERANT, Emulator, client, trajectory_csv
 
     for protocol in ("rehastim1", "rehastim2"):
         run_dir = tmp_path / protocol

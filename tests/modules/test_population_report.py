@@ -1,5 +1,5 @@
 """The population evaluation's bookkeeping: each run's role and person, the per-person tables, the issue-15 targets,
-identification error and the report section (fake runs; tests/integration/test_population_eval.py runs real ones)."""
+identification error and the report section (fake runs; tests/system/test_population_eval.py runs real ones)."""
 
 from __future__ import annotations
 

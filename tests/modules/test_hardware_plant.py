@@ -1,5 +1,5 @@
 """The hardware plant's loop logic and its stop-on-every-failure rule (devices as small in-process doubles; the
-same plant runs against real ptys in tests/integration/test_real_session.py)."""
+same plant runs against real ptys in tests/system/test_real_session.py)."""
 
 from __future__ import annotations
 

@@ -12,8 +12,8 @@ import pytest
 import fesrl.runs
 from fesrl.eval.report import fmt_mean_std, write_report
 from fesrl.runs import PID_SHIPPED, PID_TUNED
-from tests.integration.test_cli import fesrl as cli
-from tests.integration.test_report_multirun import TINY
+from tests.system.test_cli import fesrl as cli
+from tests.system.test_report_multirun import TINY
 
 HAS_PANDAS = importlib.util.find_spec("pandas") is not None
 
