@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from fesrl.plants.collector import CollectorHold
 from fesrl.plants.hardware import HardwareError, OperatorStop
 from fesrl.session.console import EOF_KEY, OperatorConsole, Stage
 
@@ -162,7 +163,12 @@ def measure_thresholds(stimulator: Any, ceilings_ma: Sequence[float], pulse_widt
         channel = int(stimulator.channels[index])
         duration = max(ceiling - settings.start_ma, 0.0) / settings.rate_ma_s
         go_ahead(Stage(f"threshold channel {channel}", (float(ceiling),), duration))
-        measured.append(measure_channel(stimulator, index, float(ceiling), int(width), settings, console))
+        collector = CollectorHold()  # no 80 ms collection while the ramp stimulates (docs/realtime.md), as in episodes
+        collector.hold()
+        try:
+            measured.append(measure_channel(stimulator, index, float(ceiling), int(width), settings, console))
+        finally:
+            collector.release()
     return measured
 
 

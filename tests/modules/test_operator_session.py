@@ -6,6 +6,7 @@ from __future__ import annotations
 import io
 import os
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -41,12 +42,25 @@ class Pipe:
         self.stream.close()
 
 
+def answer_after_the_prompt(pipe: Pipe, console: OperatorConsole, keys: bytes, close: bool) -> None:
+    deadline = time.monotonic() + 10.0
+    while "press y" not in console.out.getvalue() and time.monotonic() < deadline:
+        time.sleep(0.01)
+    if keys:
+        os.write(pipe.write_fd, keys)
+    if close:
+        os.close(pipe.write_fd)
+        pipe.write_fd = -1
+
+
 @pytest.mark.parametrize(("keys", "close", "given"), [(b"y\n", False, True), (b"n\n", False, False),
                                                        (b"", True, False), (b"\n \ny", False, True)])  # fmt: skip
 def test_the_go_ahead_over_a_pipe_needs_a_y(keys, close, given):
-    pipe = Pipe(keys, close)
+    """The keys arrive after the prompt, as a scripted operator sends them: keys pressed before it are forgotten."""
+    pipe = Pipe()
     try:
         with pipe.console() as console:
+            threading.Thread(target=answer_after_the_prompt, args=(pipe, console, keys, close), daemon=True).start()
             if given:
                 console.go_ahead(STAGE, "budget")
                 assert "up to 22 mA for at most 16 s" in console.out.getvalue()
