@@ -8,8 +8,10 @@ directories, not overrides: it runs without Hydra (``fesrl.eval.report``), with 
 
 from __future__ import annotations
 
+import contextlib
 import os
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 
 import hydra
@@ -21,6 +23,7 @@ from omegaconf.errors import OmegaConfBaseException
 from fesrl.cli_help import groups_help
 from fesrl.config import ConfigError, NothingToDo
 from fesrl.plants.hardware import HardwareError, OperatorStop, UnconfirmedStop
+from fesrl.stim import unconfirmed
 from fesrl.termination import EXIT_STOP_UNCONFIRMED, EXIT_TERMINATED, Terminated, raise_on_sigterm, sigterm_raises
 
 COMMANDS = ("run", "train", "eval", "tune", "threshold")
@@ -164,8 +167,31 @@ def session_hint(cfg: DictConfig, run_dir: Path) -> str:
     return f"; continue with: fesrl {cfg.command} resume={session} and the same device overrides"
 
 
+def exit_if_stop_unconfirmed() -> None:
+    """While a stimulator's stop is not proven (``fesrl.stim.unconfirmed``): its one line, which ends with the
+    emergency-switch words, and exit code 3, whatever else ended the job."""
+    message = unconfirmed.message()
+    if message is not None:
+        print(f"fesrl: error: {message}", file=sys.stderr)
+        raise SystemExit(EXIT_STOP_UNCONFIRMED) from None
+
+
+@contextlib.contextmanager
+def unproven_stop_decides() -> Iterator[None]:
+    """Around a job: however it ends (a return, any exception, SIGTERM, Ctrl-C, a ``SystemExit``), an unproven stop
+    decides the message and the exit code (``exit_if_stop_unconfirmed``) before any handler could say "stopped"."""
+    try:
+        yield
+    except BaseException:
+        exit_if_stop_unconfirmed()
+        raise
+    exit_if_stop_unconfirmed()
+
+
 def terminated(cfg: DictConfig | None = None, run_dir: Path | None = None) -> None:
-    """One line for a SIGTERM (stimulation is off and logs are finished by now), and exit code 143."""
+    """One line for a SIGTERM (stimulation is off and logs are finished by now), and exit code 143; exit code 3 and
+    the emergency line instead while a stop is not proven."""
+    exit_if_stop_unconfirmed()
     message = "fesrl: terminated (SIGTERM); stimulation stopped, episode logs finished"
     hint = session_hint(cfg, run_dir) if cfg is not None and run_dir is not None else ""
     if hint:
@@ -185,7 +211,7 @@ def hydra_entry(cfg: DictConfig) -> None:
     run_dir = Path(HydraConfig.get().runtime.output_dir)
     lock([run_dir] + ([Path(str(cfg.resume))] if cfg.resume is not None else []))  # -m jobs; held already otherwise
     try:
-        with sigterm_raises(), serving(cfg):  # a launcher's job (SLURM via submitit) does not come through main()
+        with sigterm_raises(), serving(cfg), unproven_stop_decides():  # a launcher's job does not come through main()
             execute(cfg, run_dir)
     except Terminated:  # SIGTERM, from a scheduler (SLURM preemption) or kill: like Ctrl-C, with its own code
         terminated(cfg, Path(str(cfg.resume)) if cfg.resume is not None else run_dir)
@@ -203,6 +229,7 @@ def hydra_entry(cfg: DictConfig) -> None:
         print(f"fesrl: error: {error}{session_hint(cfg, run_dir)}", file=sys.stderr)
         raise SystemExit(EXIT_HARDWARE_ERROR) from None
     except KeyboardInterrupt:
+        exit_if_stop_unconfirmed()
         print("fesrl: interrupted", file=sys.stderr)
         raise SystemExit(130) from None
 

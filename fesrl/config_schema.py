@@ -376,7 +376,9 @@ class RehaStimConfig(StimulatorConfig):
     current_max_ma: list[float] = MISSING
     pulse_width_us: list[int] = MISSING
     frequency_hz: float = positive()
-    ack_timeout_s: float = positive()
+    ack_timeout_s: float = positive(0.1, high=0.25)
+    """Each command's ack wait (s); ``ack_timeout_s x (1 + STOP_ATTEMPTS)`` must be at most ``deadman_s``
+    (``fesrl.stim.stimulator.ACK_TIMEOUT_S``), so at most 0.25 s under the largest ``deadman_s``."""
     max_session_s: float | None = positive(None)
     """Stimulation time (s with any channel above 0 mA) after which the session's stimulation ends."""
     deadman_s: float = positive(0.45, high=1.0)

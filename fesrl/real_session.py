@@ -64,10 +64,17 @@ def real_env(cfg: DictConfig, plant: Any, episode_s: float | None = None) -> Fes
         defaults.training_targets,
         control_period_s=float(env_cfg.control_period_s),
         episode_s=float(env_cfg.episode_s if episode_s is None else episode_s),
-        limits=stimulation_limits(cfg),  # the driver's own limits: enforced once, on what the device is sent
+        limits=gate_limits(cfg, plant),  # the driver's own limits: enforced once, on what the device is sent
         observation_bounds=defaults.observation_bounds,
         sensing=sensing,
     )
+
+
+def gate_limits(cfg: DictConfig, plant: Any) -> Any:
+    """The env gate's limits: those of the session's driver (computed on the ranges it drives: the measured ones,
+    ``with_thresholds``), else, for a simulated person, the config's (``stimulation_limits``)."""
+    limits = getattr(getattr(plant, "stimulator", None), "limits", None)
+    return stimulation_limits(cfg) if limits is None else limits
 
 
 def model_env_kwargs(cfg: DictConfig, fit: ArmFit | None = None) -> dict[str, Any]:
@@ -305,7 +312,7 @@ def command_threshold_real(cfg: DictConfig, run_dir: Path) -> RunRecord:
     from fesrl.runner.hardware_config import stimulator_settings
     from fesrl.session.console import OperatorConsole
     from fesrl.session.subject import recording
-    from fesrl.session.threshold_stage import device_record, measure_on_device
+    from fesrl.session.threshold_stage import device_record, measure_on_device, subject_id
     from fesrl.session.thresholds import write_thresholds
     from fesrl.session_progress import record_session
 
@@ -314,7 +321,7 @@ def command_threshold_real(cfg: DictConfig, run_dir: Path) -> RunRecord:
     with OperatorConsole(str(cfg.session.go_ahead)) as console:
         console.watching = True
         thresholds, used_s = measure_on_device(cfg, settings, console, lambda stage: console.go_ahead(stage, budget))
-    path = write_thresholds(run_dir, thresholds, device_record(cfg))
+    path = write_thresholds(run_dir, thresholds, device_record(cfg), subject_id(cfg))
     subject = OmegaConf.to_container(cfg.session.subject, resolve=True)
     with recording(subject=subject, device=device_record(cfg), thresholds=[vars(t) for t in thresholds]):
         record = RunRecord("threshold", "real", str(cfg.controller.name), int(cfg.seed), session=active_record())

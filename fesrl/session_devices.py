@@ -20,7 +20,7 @@ from omegaconf import DictConfig, OmegaConf
 from fesrl.envs.scenarios import REAL_MODEL_SCENARIO
 from fesrl.logging.run_record import write_json_atomic
 from fesrl.plants.arm import ArmPlant
-from fesrl.plants.hardware import AngleSample, HardwareError, HardwarePlant, first_line
+from fesrl.plants.hardware import AngleSample, HardwareError, HardwarePlant, UnconfirmedStop, first_line
 from fesrl.runner.hardware_config import stimulator_settings
 from fesrl.session.console import OperatorConsole
 from fesrl.session.imu_check import calibration_problem
@@ -110,10 +110,12 @@ def hardware_plant(cfg: DictConfig, run_dir: Path, progress: SessionProgress | N
                 align_imus(cfg, imu, run_dir, progress)  # the arm relaxed, before anything stimulates it
             except errors as error:
                 raise HardwareError(f"IMU: {first_line(error)}") from error
-            budget = f"stimulation budget: max_session_s={settings['max_session_s']} s"
+            before_s = progress.stimulated_s  # a resumed session's earlier processes (session.json)
+            budget = f"stimulation budget: max_session_s={settings['max_session_s']} s" + (
+                f", {before_s:.0f} s used before this resume" if before_s else "")  # fmt: skip
             thresholds, used_s = session_thresholds(cfg, run_dir, progress, console, settings,
                                                     lambda stage: console.go_ahead(stage, budget))  # fmt: skip
-            session_settings = with_thresholds(settings, thresholds, used_s)
+            session_settings = with_thresholds(cfg, settings, thresholds, before_s + used_s)
             try:
                 stimulator = make_stimulator(str(cfg.stimulator.name), **session_settings)
             except errors as error:
@@ -121,6 +123,7 @@ def hardware_plant(cfg: DictConfig, run_dir: Path, progress: SessionProgress | N
             record_session(run_dir, device=device_record(cfg, stimulator))
             stack.enter_context(subject_recording(cfg, run_dir))
             plant: HardwarePlant | None = None
+            guard: SessionGuard | None = None
             try:
                 with stop_on_signals(stimulator):
                     try:
@@ -132,20 +135,44 @@ def hardware_plant(cfg: DictConfig, run_dir: Path, progress: SessionProgress | N
                         max_sample_age_s=float(sensor.max_sample_age_s), stop_event=console.stop_event,
                     )  # fmt: skip
                     ceilings = tuple(float(r.current_max_ma) for r in session_settings["current_ranges"])
-                    guard = SessionGuard(console, stimulator, float(cfg.session.rest_s), ceilings)
+                    guard = SessionGuard(console, stimulator, float(cfg.session.rest_s), ceilings,
+                                         used_before_s=before_s + used_s,
+                                         on_stage_end=lambda used, at: record_usage(run_dir, used, at))  # fmt: skip
                     if used_s > 0 or (not progress.thresholds and thresholds[0].source == "operator"):
                         guard.stage_ended()  # the threshold stage stimulated: rest before the next one
+                    elif progress.last_stimulation_end is not None:
+                        guard.resume_rest(progress.last_stimulation_end)  # rest what is left since then
                     yield SessionPlant(plant, guard)
             finally:
-                if plant is not None:
-                    plant.close()
-                else:
-                    with contextlib.suppress(*errors):
-                        stimulator.close()
+                try:
+                    if plant is not None:
+                        plant.close()
+                    else:
+                        close_driver(stimulator, errors)
+                finally:
+                    if guard is not None:
+                        with contextlib.suppress(OSError, ValueError):
+                            guard.stage_ended()  # what this process stimulated, for a resume
     except SystemExit as error:  # stop_on_signals' SIGTERM: the stimulator is stopped; end like any SIGTERM
         if error.code != EXIT_TERMINATED:
             raise
         terminate()
+
+
+def record_usage(run_dir: Path, stimulated_s: float, ended_at: float) -> None:
+    """``session.json``: ``stimulated_s`` s of stimulation used so far, the last stimulating stage ended at
+    ``ended_at`` (wall clock): a resumed session's budget and first rest start from them."""
+    record_progress(run_dir, stimulated_s=float(stimulated_s), last_stimulation_end=float(ended_at))
+
+
+def close_driver(stimulator: Any, errors: tuple[type[BaseException], ...]) -> None:
+    """Close a driver no plant owns yet: an unconfirmed stop is ``UnconfirmedStop`` (never suppressed); other
+    failures of the close are suppressed (the device acknowledged being stopped)."""
+    try:
+        stimulator.close()
+    except errors as error:
+        if getattr(error, "stop_unconfirmed", False):
+            raise UnconfirmedStop(f"stimulator: {first_line(error)}") from error
 
 
 def align_imus(cfg: DictConfig, imu: Any, run_dir: Path, progress: SessionProgress) -> None:

@@ -14,6 +14,11 @@ finetune_episodes  ``checkpoints/latest.pt`` after each episode          fine-tu
 evaluated          ``metrics.json`` with the test results                 nothing left to do
 =================  =====================================================  ===========================================
 
+Beside the stages, what a resumed session must not give again: ``stimulated_s``, the seconds of stimulation used so far
+(every process, the threshold ramp included), which the session driver's ``max_session_s`` budget starts from; and
+``last_stimulation_end``, when the last stimulating stage ended (wall clock, s since the epoch), from which the first
+stimulating stage of a resumed session rests what is left of ``session.rest_s``.
+
 ``session.json`` also holds the session's ``record`` (``fesrl.session.subject``): the subject, the device, the
 thresholds and the IMUs' calibration status, updated as they become known (``record_session``).
 """
@@ -21,6 +26,7 @@ thresholds and the IMUs' calibration status, updated as they become known (``rec
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 from typing import Any
@@ -46,6 +52,10 @@ class SessionProgress:
     prepared: bool = False
     finetune_episodes: int = 0
     evaluated: bool = False
+    stimulated_s: float = 0.0
+    """Seconds of stimulation used so far, over every process of the session."""
+    last_stimulation_end: float | None = None
+    """When the last stimulating stage ended (``time.time()``, s since the epoch); None before any."""
 
     def describe(self) -> str:
         """The finished stages in words, for the resumed session's first line."""
@@ -54,6 +64,8 @@ class SessionProgress:
             done.append(f"{self.finetune_episodes} fine-tuning episode(s)")
         if self.evaluated:
             done.append("evaluation")
+        if self.stimulated_s:
+            done.append(f"{self.stimulated_s:.0f} s of stimulation used")
         return ", ".join(done) or "nothing"
 
 
@@ -72,13 +84,21 @@ def read_progress(run_dir: Path) -> SessionProgress | None:
     if not isinstance(values, dict) or set(values) - set(names):
         raise ProgressError(f"{path}: expected the keys {', '.join(names)}, got {values!r}")
     for name, value in values.items():
+        if "float" in names[name]:
+            if not (value is None and "None" in names[name]) and not _non_negative_number(value):
+                raise ProgressError(f"{path}: {name}={value!r} is not a number of s >= 0")
+            continue
         wanted = bool if names[name] == "bool" else int
         if not isinstance(value, wanted) or (wanted is int and (isinstance(value, bool) or value < 0)):
             raise ProgressError(f"{path}: {name}={value!r} is not a {wanted.__name__}")
     return SessionProgress(**values)
 
 
-def record_progress(run_dir: Path, **finished: bool | int) -> SessionProgress:
+def _non_negative_number(value: Any) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value) and value >= 0
+
+
+def record_progress(run_dir: Path, **finished: bool | int | float | None) -> SessionProgress:
     """The progress in ``run_dir`` (none yet: a fresh one) with the ``finished`` stages set, written atomically to
     ``run_dir/session.json``; returns it."""
     updated = replace(read_progress(run_dir) or SessionProgress(), **finished)

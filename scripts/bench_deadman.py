@@ -108,7 +108,7 @@ class Policy:
 
 
 def driver(kind: str, server: PtyDeviceServer) -> Stimulator:
-    return make_stimulator(kind, port=server.device_path, channels=(1,), current_ranges=[RANGE], timeout_s=0.2,
+    return make_stimulator(kind, port=server.device_path, channels=(1,), current_ranges=[RANGE], timeout_s=0.1,
                            limits=StimulationLimits(), deadman_s=DEADMAN_S)  # fmt: skip
 
 

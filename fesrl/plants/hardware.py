@@ -9,7 +9,8 @@ could not prove (``StopUnconfirmed`` from the driver, told apart by its ``stop_u
 layer needs no driver import) becomes ``UnconfirmedStop``, never a message saying that stimulation stopped.
 
 The stimulator and the angle source are injected (``StimulatorDevice``, ``AngleSource``): the drivers live in
-``fesrl.stim`` and ``fesrl.sensors``, and this layer never imports them.
+``fesrl.stim`` and ``fesrl.sensors``, and this layer never imports them (only the driver-free ``fesrl.stim.errors``'s
+emergency-switch words).
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ import numpy as np
 from fesrl.plants.base import Measurement
 from fesrl.plants.collector import CollectorHold
 from fesrl.plants.realtime import FixedRateClock, JitterStats
+from fesrl.stim.errors import EMERGENCY_SWITCH
 
 VELOCITY_FILTER_S = 0.05
 """Time constant of the first-order low-pass on the differentiated angle, in s. IMU angles differentiated at
@@ -84,6 +86,10 @@ class StimulatorDevice(Protocol):
 
     def stop(self) -> None:
         """Stop all stimulation now; an error with a true ``stop_unconfirmed`` attribute if it was not acknowledged."""
+
+    @property
+    def stop_confirmed(self) -> bool:
+        """Whether the device acknowledged a stop since it last may have stimulated."""
 
     def close(self) -> None:
         """Stop and release the port."""
@@ -238,17 +244,21 @@ class HardwarePlant:
 
     # --- safety --------------------------------------------------------------------------------------------
     def stop(self) -> None:
-        """Stop stimulation, ignoring a device that is gone while stopped; the episode is over, so automatic garbage
-        collection is back on.
+        """Stop stimulation; a failed stop is ignored only when the driver reports the device stopped (e.g. a port
+        lost after an acknowledged stop); the episode is over, so automatic garbage collection is back on.
 
         Raises:
-            UnconfirmedStop: the stimulator did not acknowledge the stop (it may still stimulate).
+            UnconfirmedStop: the stop failed and the device may still stimulate (not acknowledged, or any other
+                error while the driver does not report ``stop_confirmed``).
         """
         try:
             self.stimulator.stop()
-        except Exception as error:  # best effort, except a stop that was not proven: that must reach the operator
+        except Exception as error:  # a stop that was not proven must reach the operator, whatever raised
             if getattr(error, "stop_unconfirmed", False):
                 raise UnconfirmedStop(f"stimulator: {first_line(error)}") from error
+            if not getattr(self.stimulator, "stop_confirmed", False):
+                raise UnconfirmedStop(f"stimulator: the stop failed ({first_line(error)}); stimulation may still be "
+                                      f"on: {EMERGENCY_SWITCH}") from error  # fmt: skip
         finally:
             self.current_ma = np.zeros(len(self.channel_names))
             self.applied = np.zeros(len(self.channel_names))

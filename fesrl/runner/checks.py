@@ -61,8 +61,12 @@ def check_session(cfg: DictConfig) -> None:
     problem = subject_problem(subject if isinstance(subject, dict) else {})
     if problem is not None:
         raise ConfigError(problem)
-    require_file(cfg, "session.threshold.from_file")
+    from_file = require_file(cfg, "session.threshold.from_file")
     hardware = cfg.stimulator.name != "sim"
+    if from_file is not None and hardware:  # another subject's or device's ranges: refused before any device opens
+        from fesrl.session.threshold_stage import check_owner
+
+        check_owner(cfg, from_file, f"session.threshold.from_file={from_file}")
     if cfg.command == "threshold" and not hardware:
         raise ConfigError("fesrl threshold needs a stimulator (stimulator=rehastim1|rehastim2): a simulated person's "
                           "thresholds are its model's")  # fmt: skip
@@ -159,6 +163,10 @@ def check_real_resume(cfg: DictConfig, resumed: Path) -> Any:
         if before is not None and before != now:
             raise ConfigError(f"resume={resumed} ran with {key}={before}, this command has {key}={now}")
     compare_groups(cfg, previous, resumed, REAL_RESUME_GROUPS, skip_suffixes=("port",))
+    if progress.thresholds and cfg.stimulator.name != "sim" and (resumed / "thresholds.json").is_file():
+        from fesrl.session.threshold_stage import check_owner
+
+        check_owner(cfg, resumed / "thresholds.json", f"resume={resumed}")  # even when config.yaml is unreadable
     checkpoint = resumed / "checkpoints" / "latest.pt"
     if controller_kind(cfg).learns and checkpoint.is_file():
         check_checkpoint(cfg, checkpoint, f"resume={resumed}")

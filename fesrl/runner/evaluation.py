@@ -14,6 +14,7 @@ from fesrl.config import ConfigError, require_file, trajectory_from_csv
 from fesrl.control.base import Controller
 from fesrl.control.rollout import EpisodeResult
 from fesrl.envs.fes_env import FesEnv
+from fesrl.envs.trajectories import TrajectoryError
 from fesrl.eval.metrics import episode_metrics
 from fesrl.eval.plots import tracking_figure
 from fesrl.runner.build import build_env
@@ -25,7 +26,7 @@ def evaluation_trajectories(cfg: DictConfig) -> dict[str, Any]:
     each checked as ``env.reset`` will check it (``ConfigError`` naming the file or name), without building the env."""
     from fesrl.envs.scenarios import simulated_scenario
     from fesrl.envs.tasks import arm_task, cycling_task
-    from fesrl.envs.trajectories import TrajectoryError, duration_s, test_trajectory, validate_trajectory
+    from fesrl.envs.trajectories import duration_s, test_trajectory, validate_trajectory
 
     scenario = simulated_scenario(str(cfg.scenario.name))
     task = cycling_task() if scenario == "cycling" else arm_task(scenario)
@@ -93,7 +94,7 @@ def evaluate_trajectory(
     try:
         options = {"trajectory": trajectory}
         episode = logged_episode(env, controller, path, metadata, seed=int(cfg.seed), options=options)
-    except ValueError as error:  # a user trajectory outside the scenario's range, for instance
+    except TrajectoryError as error:  # the trajectory's own check (a user trajectory outside the scenario's range)
         raise ConfigError(f"task.trajectory: {error}") from None
     finally:
         if after_episode is not None:

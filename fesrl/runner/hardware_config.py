@@ -109,6 +109,7 @@ def stimulator_settings(cfg: DictConfig) -> dict[str, Any]:
         "port": str(s.port), "channels": channels, "current_ranges": current_ranges,
         "frequency_hz": float(s.frequency_hz), "timeout_s": float(s.ack_timeout_s), "limits": limits,
         "max_session_s": max_session_s, "deadman_s": float(s.deadman_s), "max_charge_uc": max_charge_uc,
+        "control_period_s": float(cfg.scenario.env.control_period_s),  # the driver's slew trusts no longer a dt_s
     }  # fmt: skip
 
 
@@ -127,10 +128,17 @@ def charge_ceiling_uc(cfg: DictConfig) -> float:
     return ceiling
 
 
+NO_SLEW_LIMIT_PER_S = 1e6
+"""The slew rate of a channel the mA/s limit cannot constrain (``current_min_ma == current_max_ma``: every intensity
+above ``off_below`` is the same current) when ``max_slew_per_s`` is null: the whole range in 1 us, no constraint on that
+channel (``StimulationLimits`` takes finite rates only)."""
+
+
 def stimulation_limits(cfg: DictConfig, current_ranges: Sequence[Any] | None = None) -> StimulationLimits:
     """The limits of the ``stimulator`` group, the same for the env's gate and the driver: ceiling, ``off_below``
     and the slew, per channel the tighter of ``max_slew_per_s`` and ``max_slew_ma_per_s`` (mA/s over the channel's
-    ``current_max_ma - current_min_ma``; ``current_ranges`` default to the config's)."""
+    ``current_max_ma - current_min_ma``; ``current_ranges`` default to the config's, and a driver opened on other
+    ranges must get them from ``with_ranges``). A zero-span channel is constrained by ``max_slew_per_s`` only."""
     s = cfg.stimulator
     try:
         slew = None if s.max_slew_per_s is None else float(s.max_slew_per_s)
@@ -141,10 +149,17 @@ def stimulation_limits(cfg: DictConfig, current_ranges: Sequence[Any] | None = N
                 raise ValueError(f"max_slew_ma_per_s must be > 0 (mA/s) or null, got {ma_per_s}")
             spans = ([c.current_max_ma - c.current_min_ma for c in current_ranges] if current_ranges is not None
                      else [float(hi) - float(lo) for lo, hi in zip(s.current_min_ma, s.current_max_ma, strict=True)])
-            per_channel = tuple(min(slew or math.inf, ma_per_s / span) if span > 0 else (slew or math.inf)
-                                for span in spans)  # fmt: skip
-            slew = per_channel if all(math.isfinite(v) for v in per_channel) else slew
+            unconstrained = NO_SLEW_LIMIT_PER_S if slew is None else slew
+            slew = tuple(min(unconstrained, ma_per_s / span) if span > 0 else unconstrained for span in spans)
         off_below = float(OmegaConf.select(cfg, "stimulator.off_below", default=StimulationLimits.off_below))
         return StimulationLimits(float(s.max_intensity), slew, off_below)
     except (TypeError, ValueError) as error:
         raise ConfigError(f"stimulator: {error}") from None
+
+
+def with_ranges(cfg: DictConfig, settings: dict[str, Any], current_ranges: Sequence[Any]) -> dict[str, Any]:
+    """``settings`` (``stimulator_settings``) for a driver opened on ``current_ranges`` instead of the configured
+    ones (the threshold ramp's 0..ceiling, the measured ranges): the ranges and the limits computed on them, the one
+    place both change together."""
+    ranges = list(current_ranges)
+    return {**settings, "current_ranges": ranges, "limits": stimulation_limits(cfg, ranges)}

@@ -6,7 +6,10 @@ plan the session sets (``plan``); the first stage of a kind has no rest before i
 
 The rest (``session.rest_s``, default 120 s: docs/safety.md) counts from the end of the previous stage, so the time
 the agent spends learning between episodes is rest too; a countdown is shown on the terminal, and ``q`` ends the
-session during it. A simulated session (``stimulator=sim``) has no ``SessionPlant``: no rest, no go-ahead.
+session during it. A resumed session rests, before its first stimulating stage, what is left of ``rest_s`` since the
+last stimulating stage of the earlier process ended (``resume_rest``: ``session.json``'s ``last_stimulation_end``,
+wall clock); each stage's end and the seconds stimulated so far go back there (``on_stage_end``). A simulated
+session (``stimulator=sim``) has no ``SessionPlant``: no rest, no go-ahead.
 """
 
 from __future__ import annotations
@@ -23,10 +26,12 @@ COUNTDOWN_EVERY_S = 10
 """A rest's countdown line every this many s (and each of the last 5 s)."""
 
 
-def budget_text(stimulator: Any) -> str:
-    """The stimulation budget left, in words (``session_budget_left_s`` of the driver, when it has one)."""
+def budget_text(stimulator: Any, used_before_s: float = 0.0) -> str:
+    """The stimulation budget left, in words (``session_budget_left_s`` of the driver, when it has one; the driver
+    counts from the ``used_before_s`` s stimulated before it opened)."""
     left = getattr(stimulator, "session_budget_left_s", None)
     used = getattr(stimulator, "stimulated_s", None)
+    used = None if used is None else used_before_s + float(used)
     if left is None:
         limit = getattr(stimulator, "max_session_s", None)
         return "stimulation budget: not reported by this driver" + ("" if limit is None else
@@ -43,27 +48,50 @@ class SessionGuard:
         stimulator: the session's driver (for the budget).
         rest_s: rest before each stimulating stage after the first (s).
         ceilings_ma: the highest current per channel the driver can deliver (mA), for a stage without a plan.
-        clock, sleep: injected for tests.
+        clock, sleep: injected for tests; ``wall_clock``: s since the epoch (``resume_rest``, ``on_stage_end``).
+        used_before_s: seconds stimulated before this driver opened (the threshold ramp, earlier processes).
+        on_stage_end: ``on_stage_end(stimulated_s, wall_time_s)`` after each stage that stimulated (persist them).
     """
 
     def __init__(self, console: OperatorConsole, stimulator: Any, rest_s: float, ceilings_ma: tuple[float, ...],
-                 clock: Callable[[], float] = time.monotonic,
-                 sleep: Callable[[float], None] = time.sleep) -> None:  # fmt: skip
+                 clock: Callable[[], float] = time.monotonic, sleep: Callable[[float], None] = time.sleep, *,
+                 wall_clock: Callable[[], float] = time.time, used_before_s: float = 0.0,
+                 on_stage_end: Callable[[float, float], None] | None = None) -> None:  # fmt: skip
         self.console, self.stimulator, self.rest_s = console, stimulator, float(rest_s)
         self.ceilings_ma = ceilings_ma
         """The highest current per channel the session's driver can deliver (mA)."""
-        self.clock, self.sleep = clock, sleep
+        self.clock, self.sleep, self.wall_clock = clock, sleep, wall_clock
+        self.used_before_s, self.on_stage_end = float(used_before_s), on_stage_end
         self.last_stage_end_s: float | None = None
+        self._used_at_end_s: float | None = None
         self.stages: list[str] = []
         """The stages given the go-ahead, in order."""
 
+    @property
+    def used_s(self) -> float | None:
+        """Seconds stimulated in the whole session so far; None when the driver does not count them."""
+        used = getattr(self.stimulator, "stimulated_s", None)
+        return None if used is None else self.used_before_s + float(used)
+
     def stage_ended(self) -> None:
-        self.last_stage_end_s = self.clock()
+        """A stage ended: the rest counts from now, unless the driver counted no stimulation since the last stage
+        ended (a stop between stages). The end and the seconds used go to ``on_stage_end``."""
+        used = self.used_s
+        if used is not None and used <= (self._used_at_end_s or 0.0):
+            return
+        self.last_stage_end_s, self._used_at_end_s = self.clock(), used
+        if self.on_stage_end is not None and used is not None:
+            self.on_stage_end(used, self.wall_clock())
+
+    def resume_rest(self, ended_at: float) -> None:
+        """The last stimulating stage ended at ``ended_at`` (wall clock, an earlier process): rest what is left."""
+        self.last_stage_end_s = self.clock() - max(0.0, self.wall_clock() - float(ended_at))
+        self._used_at_end_s = self.used_s
 
     def before(self, stage: Stage) -> None:
         """Rest, show the budget, ask the go-ahead of ``stage``; raises ``OperatorStop`` to end the session."""
         self.rest()
-        budget = budget_text(self.stimulator)
+        budget = budget_text(self.stimulator, self.used_before_s)
         left = getattr(self.stimulator, "session_budget_left_s", None)
         if left is not None and stage.duration_s > float(left):
             self.console.say(f"warning: {stage.name} may stimulate {stage.duration_s:.0f} s, more than the "

@@ -11,22 +11,26 @@ recruitment threshold instead (there are no mA).
 
 from __future__ import annotations
 
-import contextlib
+import time
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 from omegaconf import DictConfig
 
-from fesrl.plants.hardware import HardwareError, first_line
+from fesrl.config import ConfigError
+from fesrl.plants.hardware import HardwareError, UnconfirmedStop, first_line
+from fesrl.runner.hardware_config import with_ranges
 from fesrl.session.console import OperatorConsole, Stage
 from fesrl.session.thresholds import (
     THRESHOLDS_FILE,
     ChannelThreshold,
     RampSettings,
-    effective_ceiling_ma,
     measure_thresholds,
-    read_thresholds,
+    owner_problem,
+    ramp_ceilings_ma,
+    read_thresholds_file,
     write_thresholds,
 )
 from fesrl.session_progress import SessionProgress, record_progress, record_session
@@ -66,51 +70,96 @@ def check_against(thresholds: list[ChannelThreshold], settings: dict[str, Any], 
         raise HardwareError(f"{where}: {len(thresholds)} channel(s) for {len(settings['channels'])} configured")
 
 
-def with_thresholds(settings: dict[str, Any], thresholds: list[ChannelThreshold], used_s: float) -> dict[str, Any]:
-    """The session driver's settings: the thresholds' ranges, and ``max_session_s`` less the ``used_s`` s the
-    threshold stage stimulated (its own driver counted them)."""
+def subject_id(cfg: DictConfig) -> str | None:
+    value = cfg.session.subject.id
+    return None if value is None else str(value)
+
+
+def check_owner(cfg: DictConfig, path: Path, where: str) -> None:
+    """``ConfigError`` (one line, exit 2) unless the thresholds in ``path`` are this session's subject's, measured on
+    this config's stimulator (``owner_problem``); an unreadable file is left to its reader."""
+    try:
+        _, owner = read_thresholds_file(path)
+    except ValueError:
+        return
+    problem = owner_problem(owner, subject_id(cfg), str(cfg.stimulator.name), where)
+    if problem is not None:
+        raise ConfigError(problem)
+
+
+def with_thresholds(cfg: DictConfig, settings: dict[str, Any], thresholds: list[ChannelThreshold],
+                    used_s: float) -> dict[str, Any]:  # fmt: skip
+    """The session driver's settings: the thresholds' ranges with the limits computed on them (``with_ranges``: the
+    mA/s slew holds on the ranges the session drives), and ``max_session_s`` less the ``used_s`` s already
+    stimulated (the threshold stage's driver, a resumed session's earlier processes)."""
     from fesrl.stim.current import CurrentRange
 
     ranges = [CurrentRange(t.current_min_ma, t.current_max_ma, t.pulse_width_us) for t in thresholds]
     limit = settings.get("max_session_s")
     if limit is not None and used_s > 0:
         if used_s >= limit:
-            raise HardwareError(f"the threshold stage used the whole max_session_s={limit:g} s of stimulation")
+            raise HardwareError(f"the session already stimulated {used_s:.0f} s: the whole max_session_s={limit:g} s "
+                                "of stimulation is used")  # fmt: skip
         limit = limit - used_s
-    return {**settings, "current_ranges": ranges, "max_session_s": limit}
+    return {**with_ranges(cfg, settings, ranges), "max_session_s": limit}
 
 
-def measure_on_device(cfg: DictConfig, settings: dict[str, Any], console: OperatorConsole,
-                      go_ahead: Any) -> tuple[list[ChannelThreshold], float]:  # fmt: skip
-    """The procedure on its own driver; returns the thresholds and the seconds it stimulated."""
+def measure_on_device(cfg: DictConfig, settings: dict[str, Any], console: OperatorConsole, go_ahead: Any,
+                      used: Callable[[float], None] | None = None) -> tuple[list[ChannelThreshold], float]:  # fmt: skip
+    """The procedure on its own driver; returns the thresholds and the seconds it stimulated (also given to
+    ``used(s)`` on every way out, once the driver is closed). A stop the device did not acknowledge, during the
+    ramp or on close, is ``UnconfirmedStop`` (the CLI's emergency-switch line and exit code), whatever else was
+    unwinding; a ceiling of 0 mA is a ``ConfigError`` before the driver opens."""
     from fesrl.stim.current import CurrentRange
     from fesrl.stim.errors import StimulatorError
     from fesrl.stim.rehastim import make_stimulator, stimulator_class, stop_on_signals
 
     step = stimulator_class(str(cfg.stimulator.name)).device.current_step_ma
-    max_intensity = float(cfg.stimulator.max_intensity)
-    ceilings = [effective_ceiling_ma(r.current_max_ma, max_intensity, step) for r in settings["current_ranges"]]
-    ramp_ranges = [CurrentRange(0.0, float(r.current_max_ma), r.pulse_width_us) for r in settings["current_ranges"]]
+    ranges = settings["current_ranges"]
+    try:
+        ceilings = ramp_ceilings_ma(settings["channels"], [r.current_max_ma for r in ranges],
+                                    float(cfg.stimulator.max_intensity), float(step))  # fmt: skip
+    except ValueError as error:
+        raise ConfigError(f"session.threshold: {error}") from None
+    ramp_ranges = [CurrentRange(0.0, float(r.current_max_ma), r.pulse_width_us) for r in ranges]
+    ramp_settings = with_ranges(cfg, settings, ramp_ranges)
+    rates = ramp_settings["limits"].slew_rates(len(ramp_ranges))
     threshold = cfg.session.threshold
-    slew = cfg.stimulator.max_slew_per_s
     ramp = RampSettings(float(threshold.start_ma), float(threshold.rate_ma_s), float(threshold.margin_fraction),
                         float(step), float(cfg.scenario.loop_period_s),
-                        None if slew is None else float(slew))  # fmt: skip
+                        None if rates is None else float(min(rates)))  # fmt: skip
     try:
-        stimulator = make_stimulator(str(cfg.stimulator.name), **{**settings, "current_ranges": ramp_ranges})
+        stimulator = make_stimulator(str(cfg.stimulator.name), **ramp_settings)
     except (StimulatorError, OSError, ValueError) as error:
         raise HardwareError(f"stimulator {cfg.stimulator.port}: {first_line(error)}") from error
     try:
-        with stop_on_signals(stimulator):
-            measured = measure_thresholds(stimulator, ceilings, [r.pulse_width_us for r in ramp_ranges], ramp,
-                                          console, go_ahead)  # fmt: skip
-        used = float(getattr(stimulator, "stimulated_s", 0.0) or 0.0)
+        try:
+            with stop_on_signals(stimulator):
+                measured = measure_thresholds(stimulator, ceilings, ramp_ranges, ramp, console, go_ahead)
+        finally:
+            close_ramp_driver(stimulator)
     except (StimulatorError, OSError) as error:
+        if getattr(error, "stop_unconfirmed", False):
+            raise UnconfirmedStop(f"threshold: stimulator: {first_line(error)}") from error
         raise HardwareError(f"threshold: stimulator: {first_line(error)}") from error
     finally:
-        with contextlib.suppress(StimulatorError, OSError):
-            stimulator.close()
-    return measured, used
+        seconds = float(getattr(stimulator, "stimulated_s", 0.0) or 0.0)
+        if used is not None:
+            used(seconds)
+    return measured, seconds
+
+
+def close_ramp_driver(stimulator: Any) -> None:
+    """Close the ramp's driver: an unconfirmed stop is raised (``UnconfirmedStop``, replacing whatever unwinds: the
+    device may still stimulate); any other failure of the close is logged only (the stop was acknowledged)."""
+    import logging
+
+    try:
+        stimulator.close()
+    except Exception as error:
+        if getattr(error, "stop_unconfirmed", False):
+            raise UnconfirmedStop(f"threshold: stimulator: {first_line(error)}") from error
+        logging.getLogger(__name__).error("threshold: closing the stimulator: %s", first_line(error))
 
 
 def session_thresholds(cfg: DictConfig, run_dir: Path, progress: SessionProgress, console: OperatorConsole,
@@ -121,11 +170,13 @@ def session_thresholds(cfg: DictConfig, run_dir: Path, progress: SessionProgress
     saved = run_dir / THRESHOLDS_FILE
     source_file = cfg.session.threshold.from_file
     if progress.thresholds and saved.is_file():
+        check_owner(cfg, saved, f"resume: {saved}")
         thresholds = _read(saved)
         check_against(thresholds, settings, str(saved))
         console.say(f"thresholds: reused from {saved} (start a new session if the electrodes were moved)")
     elif source_file is not None:
         path = Path(str(source_file))
+        check_owner(cfg, path, f"session.threshold.from_file={path}")
         thresholds = [replace(t, source=f"file:{path}") for t in _read(path)]
         check_against(thresholds, settings, f"session.threshold.from_file={path}")
         console.say(f"thresholds: from {path}")
@@ -135,11 +186,16 @@ def session_thresholds(cfg: DictConfig, run_dir: Path, progress: SessionProgress
             "session.threshold.procedure=false"  # fmt: skip
         console.say(f"thresholds: stimulator.current_min_ma/current_max_ma as configured ({why})")
     else:
-        thresholds, used = measure_on_device(cfg, settings, console, go_ahead)
+        def record_used(seconds: float) -> None:  # on every way out: a resumed session counts the ramp's seconds
+            if seconds > 0:
+                record_progress(run_dir, stimulated_s=progress.stimulated_s + seconds,
+                                last_stimulation_end=time.time())  # fmt: skip
+
+        thresholds, used = measure_on_device(cfg, settings, console, go_ahead, record_used)
     for t in thresholds:
         console.say(f"channel {t.channel}: range {t.current_min_ma:g}-{t.current_max_ma:g} mA at {t.pulse_width_us} "
                     f"us (motor threshold {t.motor_threshold_ma:g} mA, tolerated {t.tolerated_ma:g} mA; {t.source})")
-    write_thresholds(run_dir, thresholds, device_record(cfg))
+    write_thresholds(run_dir, thresholds, device_record(cfg), subject_id(cfg))
     record_session(run_dir, thresholds=[vars(t) for t in thresholds])
     record_progress(run_dir, thresholds=True)
     return thresholds, used
@@ -147,7 +203,7 @@ def session_thresholds(cfg: DictConfig, run_dir: Path, progress: SessionProgress
 
 def _read(path: Path) -> list[ChannelThreshold]:
     try:
-        return read_thresholds(path)
+        return read_thresholds_file(path)[0]
     except ValueError as error:
         raise HardwareError(str(error)) from None
 
@@ -164,4 +220,4 @@ def go_ahead_stage(console: OperatorConsole, budget: str) -> Any:
     return lambda stage: console.go_ahead(stage, budget)
 
 
-__all__ = ["Stage", "device_record", "session_thresholds", "simulated_thresholds", "with_thresholds"]
+__all__ = ["Stage", "check_owner", "device_record", "session_thresholds", "simulated_thresholds", "with_thresholds"]

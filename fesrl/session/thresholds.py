@@ -80,6 +80,21 @@ def effective_ceiling_ma(current_max_ma: float, max_intensity: float, step_ma: f
     return math.floor(current_max_ma * max_intensity / step_ma + 1e-9) * step_ma
 
 
+def ramp_ceilings_ma(channels: Sequence[int], currents_max_ma: Sequence[float], max_intensity: float,
+                     step_ma: float) -> list[float]:  # fmt: skip
+    """Each channel's ramp ceiling (``effective_ceiling_ma``); raises ``ValueError`` (one line, naming the values)
+    for a ceiling of 0 mA: nothing to ramp (pure)."""
+    ceilings = []
+    for channel, current_max in zip(channels, currents_max_ma, strict=True):
+        ceiling = effective_ceiling_ma(float(current_max), max_intensity, step_ma)
+        if ceiling <= 0:
+            raise ValueError(f"channel {channel}: stimulator.max_intensity={max_intensity:g} x current_max_ma="
+                             f"{float(current_max):g} is below one {step_ma:g} mA step of the device: the threshold "
+                             "ramp has no current to rise to")  # fmt: skip
+        ceilings.append(ceiling)
+    return ceilings
+
+
 @dataclass(frozen=True)
 class RampSettings:
     """``session.threshold`` with the device's step and the loop's tick."""
@@ -93,11 +108,15 @@ class RampSettings:
     """The driver's slew limit (normalised intensity per s): the ramp never asks for a faster rise."""
 
 
-def measure_channel(stimulator: Any, index: int, ceiling_ma: float, pulse_width_us: int, settings: RampSettings,
-                    console: OperatorConsole, clock: Callable[[], float] = time.monotonic,
+def measure_channel(stimulator: Any, index: int, ceiling_ma: float, full_scale_ma: float, pulse_width_us: int,
+                    settings: RampSettings, console: OperatorConsole, clock: Callable[[], float] = time.monotonic,
                     sleep: Callable[[float], None] = time.sleep) -> ChannelThreshold:  # fmt: skip
-    """Ramp channel ``index`` of ``stimulator`` (its range 0..``ceiling_ma``) until the operator's marks; stimulation
-    is stopped on every way out. Raises ``OperatorStop`` (a stop key, no go-ahead) or ``HardwareError``."""
+    """Ramp channel ``index`` of ``stimulator`` up to ``ceiling_ma`` until the operator's marks; the driver's range
+    on that channel is 0..``full_scale_ma`` (intensity 1), so the current rises at ``rate_ma_s`` whatever
+    ``max_intensity`` made the ceiling. Stimulation is stopped on every way out. Raises ``OperatorStop`` (a stop key,
+    no go-ahead) or ``HardwareError``."""
+    if not (ceiling_ma > 0 and full_scale_ma >= ceiling_ma):
+        raise ValueError(f"need 0 < ceiling_ma <= full_scale_ma, got {ceiling_ma:g} and {full_scale_ma:g} mA")
     channel = int(stimulator.channels[index])
     n = len(stimulator.channels)
     motor: float | None = None
@@ -112,7 +131,8 @@ def measure_channel(stimulator: Any, index: int, ceiling_ma: float, pulse_width_
         started = clock()
         sent = 0.0
         while True:
-            wanted = ramp_current_ma(clock() - started, settings.start_ma, settings.rate_ma_s, ceiling_ma) / ceiling_ma
+            target_ma = ramp_current_ma(clock() - started, settings.start_ma, settings.rate_ma_s, ceiling_ma)
+            wanted = target_ma / full_scale_ma
             if settings.max_slew_per_s is not None:
                 wanted = min(wanted, sent + settings.max_slew_per_s * settings.tick_s)
             intensity = np.zeros(n)
@@ -136,7 +156,7 @@ def measure_channel(stimulator: Any, index: int, ceiling_ma: float, pulse_width_
                 key = console.key(0.0)
             if tolerated is not None:
                 break
-            if delivered >= ceiling_ma or wanted >= 1.0:
+            if delivered >= ceiling_ma or target_ma >= ceiling_ma:
                 tolerated = delivered
                 console.say(f"threshold channel {channel}: reached the ceiling {ceiling_ma:g} mA")
                 break
@@ -154,19 +174,21 @@ def measure_channel(stimulator: Any, index: int, ceiling_ma: float, pulse_width_
     return ChannelThreshold(channel, motor, tolerated, low, high, int(pulse_width_us), "operator")
 
 
-def measure_thresholds(stimulator: Any, ceilings_ma: Sequence[float], pulse_widths_us: Sequence[int],
+def measure_thresholds(stimulator: Any, ceilings_ma: Sequence[float], ramp_ranges: Sequence[Any],
                        settings: RampSettings, console: OperatorConsole, go_ahead: Callable[[Stage], None],
                        ) -> list[ChannelThreshold]:  # fmt: skip
-    """Every channel in turn, each after its go-ahead (``go_ahead(stage)`` raises to decline)."""
+    """Every channel in turn, each after its go-ahead (``go_ahead(stage)`` raises to decline); ``ramp_ranges``: the
+    driver's ``CurrentRange`` per channel (0..``current_max_ma``)."""
     measured = []
-    for index, (ceiling, width) in enumerate(zip(ceilings_ma, pulse_widths_us, strict=True)):
+    for index, (ceiling, ramp_range) in enumerate(zip(ceilings_ma, ramp_ranges, strict=True)):
         channel = int(stimulator.channels[index])
         duration = max(ceiling - settings.start_ma, 0.0) / settings.rate_ma_s
         go_ahead(Stage(f"threshold channel {channel}", (float(ceiling),), duration))
         collector = CollectorHold()  # no 80 ms collection while the ramp stimulates (docs/realtime.md), as in episodes
         collector.hold()
         try:
-            measured.append(measure_channel(stimulator, index, float(ceiling), int(width), settings, console))
+            measured.append(measure_channel(stimulator, index, float(ceiling), float(ramp_range.current_max_ma),
+                                            int(ramp_range.pulse_width_us), settings, console))  # fmt: skip
         finally:
             collector.release()
     return measured
@@ -185,18 +207,46 @@ def from_json(values: Any, where: str) -> list[ChannelThreshold]:
         raise ValueError(f"{where}: not a thresholds file ({error})") from None
 
 
-def read_thresholds(path: Path) -> list[ChannelThreshold]:
+def read_thresholds_file(path: Path) -> tuple[list[ChannelThreshold], dict[str, Any]]:
+    """The thresholds in ``path`` and whose they are: ``{"subject": id or None, "device": record or None}``; raises
+    ``ValueError`` naming ``path``."""
     import json
 
     try:
-        return from_json(json.loads(path.read_text()), str(path))
+        values = json.loads(path.read_text())
     except (OSError, json.JSONDecodeError) as error:
         raise ValueError(f"{path}: unreadable ({error})") from None
+    owner = values if isinstance(values, dict) else {}
+    device = owner.get("device")
+    return from_json(values, str(path)), {"subject": owner.get("subject"),
+                                          "device": device if isinstance(device, dict) else None}  # fmt: skip
 
 
-def write_thresholds(run_dir: Path, thresholds: Sequence[ChannelThreshold], device: dict[str, Any]) -> Path:
+def read_thresholds(path: Path) -> list[ChannelThreshold]:
+    return read_thresholds_file(path)[0]
+
+
+def owner_problem(owner: dict[str, Any], subject_id: str | None, device_name: str, where: str) -> str | None:
+    """Why thresholds recorded for ``owner`` (``read_thresholds_file``) must not be used for subject ``subject_id``
+    on stimulator ``device_name``, in one line naming both values, or None (pure). A file without a subject or
+    device record (an older ``fesrl threshold``) matches only a session without ``session.subject.id``."""
+    saved_subject = owner.get("subject")
+    if saved_subject != subject_id:
+        return (f"{where}: thresholds of subject {saved_subject!r}, this session's session.subject.id={subject_id!r}: "
+                "another person's ranges are never used (measure them again)")  # fmt: skip
+    saved_device = (owner.get("device") or {}).get("name")
+    if saved_device is not None and saved_device != device_name:
+        return (f"{where}: thresholds measured on stimulator {saved_device!r}, this session's stimulator="
+                f"{device_name!r}: currents differ between devices (measure them again)")  # fmt: skip
+    return None
+
+
+def write_thresholds(run_dir: Path, thresholds: Sequence[ChannelThreshold], device: dict[str, Any],
+                     subject_id: str | None) -> Path:  # fmt: skip
+    """``thresholds.json``: the channels, the device they were measured on and the subject's id (``owner_problem``
+    refuses them for anyone else)."""
     from fesrl.logging.run_record import write_json_atomic
 
     path = run_dir / THRESHOLDS_FILE
-    write_json_atomic(path, {"channels": to_json(thresholds), "device": device})
+    write_json_atomic(path, {"channels": to_json(thresholds), "device": device, "subject": subject_id})
     return path

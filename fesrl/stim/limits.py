@@ -155,18 +155,19 @@ class SafetyGate:
     def apply(self, requested: object, dt_s: float) -> np.ndarray:
         """Safe intensities for a request, given ``dt_s`` s since the last command.
 
-        A request of all zeros (a stop) goes through at once, slew limit or not: stopping is always safe; so does a
-        channel falling under ``off_below``. A channel switching on from off may step to ``off_below`` even when the
-        slew allows less (otherwise a slow slew could never switch it on): on a device that step is to the motor
-        threshold ``current_min_ma``, as it always was.
+        A request of all zeros (a stop) goes through at once, slew limit or not: stopping is always safe; so does
+        one channel requested at 0 or under ``off_below`` while others stay on. A channel switching on from off may
+        step to ``off_below`` even when the slew allows less (otherwise a slow slew could never switch it on): on a
+        device that step is to the motor threshold ``current_min_ma``, as it always was.
         """
         off_below = self.limits.off_below
         safe = clamp_intensity(requested, self.ceilings, off_below)
         if self.slew_rates is not None and np.any(safe > 0.0):
             step = self.slew_rates * (max(float(dt_s), 0.0) if math.isfinite(dt_s) else 0.0)
             rise = np.where(self._last < off_below, np.maximum(step, off_below), step)
+            switched_off = safe == 0.0  # requested 0 (or under off_below): off at once, whatever the others do
             safe = np.clip(safe, self._last - step, self._last + rise)
             safe = np.clip(safe, 0.0, self.ceilings)
-            safe[safe < off_below] = 0.0
+            safe[(safe < off_below) | switched_off] = 0.0
         self._last = safe
         return safe.copy()  # callers may keep or change what they get; the gate's memory stays its own

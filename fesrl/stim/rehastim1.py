@@ -45,7 +45,10 @@ class RehaStim1(Stimulator):
         return MS_PER_S / self._init.main_time_ms
 
     def _connect(self) -> None:
-        self._send_stop()  # an earlier session may have left it stimulating: nothing else would ever stop it
+        # An earlier session may have left it stimulating and nothing else would ever stop it: until this stop is
+        # acknowledged it may stimulate, so a stop that fails is ``StopUnconfirmed`` (retried), not a plain timeout.
+        self._may_stimulate = True
+        self._confirm_stop()
 
     def _send_init(self) -> None:
         self._command(sm1.encode(self._init), sm1.Ident.INIT)
@@ -67,9 +70,7 @@ class RehaStim1(Stimulator):
         while time.monotonic() < deadline:
             for ack in sm1.AckDecoder().feed(self._read()):
                 if isinstance(ack, sm1.Ack) and ack.ident is ident:
-                    if not ack.ok and ident is sm1.Ident.STOP:  # it read a stop: not stimulating either way
-                        _log.warning("%s: error ack to a stop", self.name)
-                    elif not ack.ok:
+                    if not ack.ok:  # a Stop is one byte: an error ack means it read a bad one and did not act
                         raise StimulatorNak(f"{self.name}: the device rejected {ident.name} (error ack)")
                     return
         raise StimulatorTimeout(f"{self.name}: no {ident.name} ack within {self.timeout_s:g} s")

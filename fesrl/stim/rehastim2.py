@@ -60,8 +60,9 @@ class RehaStim2(Stimulator):
             reply = self._transact(sm2.GetStimulationMode(), sm2.Command.GET_STIMULATION_MODE_ACK)
         except StimulatorTimeout as exc:
             raise StimulatorTimeout(f"{self.name}: no Init within {INIT_WAIT_S:g} s and {exc}") from None
-        if reply.mode != sm2.StimulationMode.START:
-            self._send_stop()
+        if reply.mode != sm2.StimulationMode.START:  # it may stimulate until a stop is acknowledged
+            self._may_stimulate = True
+            self._confirm_stop()
 
     def _ack_init(self, number: int) -> None:
         self._write(sm2.encode(sm2.Ack(sm2.Command.INIT_ACK, sm2.Result.OK), number))  # echoes the Init's number

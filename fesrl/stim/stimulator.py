@@ -5,9 +5,12 @@ Safety, in short (``docs/safety.md``):
 - **Dead-man**: a supervisor thread stops stimulation (and waits for the device's ack) unless ``set_intensity`` came
   within ``deadman_s``; it polls every ``SUPERVISOR_PERIOD_S``, so the stop starts at most ``deadman_s +
   SUPERVISOR_PERIOD_S`` after the last update. The lock it takes is never held by a caller longer than one
-  command's ack wait (``timeout_s``) plus a stop's retries: no user code ever runs under it.
+  command's ack wait plus a stop's retries, ``timeout_s x (1 + STOP_ATTEMPTS)``, which must be at most
+  ``deadman_s``: no user code ever runs under it. It also retries, every ``deadman_s``, a stop that was not proven
+  (cut short by a signal, or unanswered). If the thread dies, every call but ``stop``/``close`` is refused.
 - **Proven stops**: a stop counts once the device acknowledged it (``STOP_ATTEMPTS`` tries); otherwise, while the
-  device may stimulate, ``StopUnconfirmed`` (the operator must use the hardware emergency switch).
+  device may stimulate, ``StopUnconfirmed`` (the operator must use the hardware emergency switch). From the start of
+  a stop until its ack the port is marked in ``fesrl.stim.unconfirmed``, which the CLI reads on every exit path.
 - **One gate**: the driver re-applies only the idempotent clamp (ceiling, NaN, ``off_below``) and refuses a change
   faster than the slew limit, measured on the caller's ``dt_s``; a command from the env's ``SafetyGate`` reaches the
   device unchanged, and ``intensity``/``currents_ma``/``pulse_widths_us`` say what was delivered.
@@ -31,6 +34,7 @@ import numpy as np
 import serial
 
 from fesrl.stim import sciencemode1 as sm1
+from fesrl.stim import unconfirmed
 from fesrl.stim.current import MAX_CHARGE_PER_PHASE_UC, CurrentRange, DeviceCurrentLimits, intensity_to_current_ma
 from fesrl.stim.errors import (
     EMERGENCY_SWITCH,
@@ -62,6 +66,13 @@ MAX_DEADMAN_S = 1.0
 """Largest ``deadman_s`` accepted (s): below RehaStim 2's 1.2 s watchdog, which a longer one would only duplicate."""
 STOP_ATTEMPTS = 3
 """A stop is sent up to this many times, each waiting ``timeout_s`` for the ack, before it is reported unconfirmed."""
+ACK_TIMEOUT_S = 0.1
+"""Default ``timeout_s`` (s): a RehaStim answers in a few ms (an emulator over a pty too); ``timeout_s x (1 +
+STOP_ATTEMPTS)`` (a command's lost ack, then the stop's tries: 0.4 s) must be at most ``deadman_s``, so a lost ack
+never holds the supervisor's lock past the dead-man's own bound."""
+MAX_SLEW_WINDOW_S = 1.0
+"""Default ``control_period_s`` (s): the longest control period fesrl accepts (``fesrl.envs.fes_env``); the slew
+check never allows more change than this long's worth, whatever ``dt_s`` a caller declares."""
 SLEW_TOLERANCE_S = 0.02
 """Slack of the slew check on wall-clock time (s, one 50 Hz loop tick): a command gated for ``dt_s`` that arrives a
 little early (loop jitter) is not reshaped a second time."""
@@ -90,6 +101,8 @@ class Stimulator(ABC):
         deadman_s: stimulation is stopped when no ``set_intensity`` came for this long (s), ``DEADMAN_S``.
         max_charge_uc: per-channel charge-per-phase ceiling (uC); each ``current_max_ma * pulse_width_us / 1000``
             must be within it (``None``: no ceiling beyond the device's).
+        control_period_s: the caller's control period (s): a ``dt_s`` declared to ``set_intensity`` counts for at
+            most this long (``MAX_SLEW_WINDOW_S``).
 
     Raises:
         ValueError: a setting outside the device's limits, with one sentence per problem.
@@ -106,15 +119,18 @@ class Stimulator(ABC):
         current_ranges: Sequence[CurrentRange],
         *,
         frequency_hz: float = 50.0,
-        timeout_s: float = 0.5,
+        timeout_s: float = ACK_TIMEOUT_S,
         limits: StimulationLimits | None = None,
         max_session_s: float | None = None,
         deadman_s: float = DEADMAN_S,
         max_charge_uc: float | None = MAX_CHARGE_PER_PHASE_UC,
+        control_period_s: float = MAX_SLEW_WINDOW_S,
     ) -> None:
         self._check_settings(channels, current_ranges, frequency_hz, timeout_s, max_session_s, deadman_s, max_charge_uc)
+        if not (math.isfinite(control_period_s) and 0 < control_period_s <= MAX_SLEW_WINDOW_S):
+            raise ValueError(f"control_period_s must be in (0, {MAX_SLEW_WINDOW_S:g}] s, got {control_period_s}")
         self.port, self.timeout_s, self.max_session_s = port, float(timeout_s), max_session_s
-        self.deadman_s = float(deadman_s)
+        self.deadman_s, self.control_period_s = float(deadman_s), float(control_period_s)
         self.name = f"{type(self).__name__} on {port}"
         self.limits = limits or StimulationLimits()
         n = len(self.channels)
@@ -129,6 +145,8 @@ class Stimulator(ABC):
         self._unconfirmed: str | None = None
         self._lost: str | None = None
         self._pending: StimulatorError | None = None
+        self._thread: threading.Thread | None = None
+        self._last_stop_s = -math.inf  # when the last stop attempt ended: an unproven one is retried deadman_s later
         self._stimulated_before_s = 0.0
         self._on_since_s: float | None = None
         self._last_update_s = self._last_tx_s = time.monotonic()
@@ -153,7 +171,7 @@ class Stimulator(ABC):
         current_ranges: Sequence[CurrentRange],
         *,
         frequency_hz: float = 50.0,
-        timeout_s: float = 0.5,
+        timeout_s: float = ACK_TIMEOUT_S,
         max_session_s: float | None = None,
         deadman_s: float = DEADMAN_S,
         max_charge_uc: float | None = MAX_CHARGE_PER_PHASE_UC,
@@ -187,6 +205,10 @@ class Stimulator(ABC):
             raise ValueError(f"deadman_s must be in (0, {MAX_DEADMAN_S:g}] s, got {deadman_s}")
         if not (math.isfinite(timeout_s) and timeout_s > 0):
             raise ValueError(f"timeout_s must be > 0, got {timeout_s}")
+        if timeout_s * (1 + STOP_ATTEMPTS) > deadman_s + 1e-9:
+            raise ValueError(f"ack timeout_s={timeout_s:g} s x (1 + {STOP_ATTEMPTS} stop attempts) = "
+                             f"{timeout_s * (1 + STOP_ATTEMPTS):g} s must be at most deadman_s={deadman_s:g} s "
+                             "(a lost ack must not hold the dead-man back; docs/safety.md)")  # fmt: skip
         if max_session_s is not None and not (math.isfinite(max_session_s) and max_session_s > 0):
             raise ValueError(f"max_session_s must be > 0 or None, got {max_session_s}")
         self._mask = sm1.channel_mask(self.channels)
@@ -223,8 +245,9 @@ class Stimulator(ABC):
 
     @property
     def stop_confirmed(self) -> bool:
-        """False while a stop was not acknowledged (``StopUnconfirmed``): the device may still stimulate."""
-        return self._unconfirmed is None
+        """True only once the device acknowledged a stop (or reported one) since it last may have stimulated: false
+        while stimulating, during a stop's ack wait, and after a stop that was cut short or never acknowledged."""
+        return not self._may_stimulate
 
     @property
     def currents_ma(self) -> np.ndarray:
@@ -303,8 +326,7 @@ class Stimulator(ABC):
         """
         with self._lock:
             if self._closed.is_set():
-                if self._unconfirmed is not None:
-                    raise StopUnconfirmed(self._unconfirmed)
+                self._raise_if_unproven()
                 return
             if isinstance(self._pending, DeadmanStop):
                 self._pending = None  # the caller stops anyway: the dead-man's stop needs no report any more
@@ -312,10 +334,12 @@ class Stimulator(ABC):
 
     def close(self) -> None:
         """Send a stop, close the port and end the supervisor thread; a failed stop is logged, except
-        ``StopUnconfirmed``, raised once the port is closed."""
+        ``StopUnconfirmed``, raised once the port is closed (and by every later ``stop``/``close``) while the device
+        may stimulate: also when the stop was cut short (a signal inside its ack wait)."""
         unconfirmed: StopUnconfirmed | None = None
         with self._lock:
             if self._closed.is_set():
+                self._raise_if_unproven()
                 return
             try:
                 self._confirm_stop()
@@ -326,9 +350,16 @@ class Stimulator(ABC):
             finally:
                 self._closed.set()
                 self._serial.close()
-        self._thread.join()
+        if self._thread is not None:
+            self._thread.join()
         if unconfirmed is not None:
             raise unconfirmed
+        self._raise_if_unproven()
+
+    def _raise_if_unproven(self) -> None:
+        if self._may_stimulate:
+            raise StopUnconfirmed(self._unconfirmed or f"{self.name}: no stop was acknowledged; stimulation may still "
+                                  f"be on: {EMERGENCY_SWITCH}")  # fmt: skip
 
     def __enter__(self) -> Stimulator:
         return self
@@ -349,11 +380,11 @@ class Stimulator(ABC):
         else:
             declared = float(dt_s) if math.isfinite(dt_s) and dt_s > 0 else 0.0
             window_s = min(declared, now_s - self._last_change_s + SLEW_TOLERANCE_S)
-        step = self._slew_rates * max(window_s, 0.0)
+        step = self._slew_rates * min(max(window_s, 0.0), self.control_period_s)  # a declared dt_s is not trusted
         last = self._intensity
         rise = np.where(last < off_below, np.maximum(step, off_below), step)
         limited = np.clip(np.clip(safe, last - step, last + rise), 0.0, self._ceilings)
-        limited[limited < off_below] = 0.0
+        limited[(limited < off_below) | (safe == 0.0)] = 0.0  # a channel switched off goes off at once
         return limited
 
     def _deliver(self, safe: np.ndarray, currents: np.ndarray, now_s: float) -> None:
@@ -380,10 +411,17 @@ class Stimulator(ABC):
         self._currents = np.zeros(len(self.channels), dtype=np.int64)
 
     def _device_stopped(self) -> None:
-        """The device acknowledged a stop, or reported that it stopped by itself."""
+        """The device acknowledged a stop, or reported that it stopped by itself: the only place a stop is proven."""
         self._mark_stopped()
         self._may_stimulate = False
         self._unconfirmed = None
+        if isinstance(self._pending, StopUnconfirmed):
+            self._pending = None  # proven now
+        unconfirmed.clear(self.port)
+
+    def _set_unconfirmed(self, message: str) -> None:
+        self._unconfirmed = message
+        unconfirmed.mark(self.port, message)
 
     def _confirm_stop(self) -> None:
         """Stop and wait for the ack, ``STOP_ATTEMPTS`` tries; raise ``StopUnconfirmed`` if none came while the
@@ -394,23 +432,30 @@ class Stimulator(ABC):
                 raise StopUnconfirmed(self._unconfirmed or f"{self._lost}; stimulation may still be on: "
                                       f"{EMERGENCY_SWITCH}")  # fmt: skip
             raise DeviceLost(self._lost)
+        if self._may_stimulate:  # until the ack: a stop cut short (a second Ctrl-C in its wait) is not a proven one
+            self._set_unconfirmed(f"{self.name}: a stop was sent but never acknowledged (cut short); stimulation may "
+                                  f"still be on: {EMERGENCY_SWITCH}")  # fmt: skip
         error: StimulatorError | None = None
-        for _ in range(STOP_ATTEMPTS):
-            try:
-                self._send_stop()
-            except DeviceLost as exc:
-                error = exc
-                break
-            except StimulatorError as exc:
-                error = exc
-                continue
-            self._device_stopped()
-            return
+        try:
+            for _ in range(STOP_ATTEMPTS):
+                try:
+                    self._send_stop()
+                except DeviceLost as exc:
+                    error = exc
+                    break
+                except StimulatorError as exc:
+                    error = exc
+                    continue
+                self._device_stopped()
+                return
+        finally:
+            self._last_stop_s = time.monotonic()
         assert error is not None
         if not self._may_stimulate:
             raise error
-        self._unconfirmed = (f"{self.name}: the device did not acknowledge the stop ({one_line(error)}); stimulation "
-                             f"may still be on: {EMERGENCY_SWITCH}")  # fmt: skip
+        if self._lost is None:  # a lost port's message (``_lose``) says more
+            self._set_unconfirmed(f"{self.name}: the device did not acknowledge the stop ({one_line(error)}); "
+                                  f"stimulation may still be on: {EMERGENCY_SWITCH}")  # fmt: skip
         raise StopUnconfirmed(self._unconfirmed) from error
 
     def _session_over(self) -> bool:
@@ -424,9 +469,15 @@ class Stimulator(ABC):
         if self._pending is not None:
             error, self._pending = self._pending, None
             raise error
+        if self._thread is not None and not self._thread.is_alive():  # no dead-man any more: refuse to stimulate
+            if self._may_stimulate:
+                self._abort()
+            raise StimulatorStateError(f"{self.name}: the supervisor thread (the dead-man) has died; the driver "
+                                       "cannot be used any more")  # fmt: skip
         if self._session_over():
             if self._stimulating:
                 self._abort()
+            self._raise_if_unproven()  # "stimulation off" only once the device acknowledged it
             raise SessionLimitReached(f"{self.name}: max_session_s={self.max_session_s:g} s of stimulation used up, "
                                       "stimulation off")  # fmt: skip
 
@@ -455,7 +506,8 @@ class Stimulator(ABC):
                 now_s = time.monotonic()
                 try:
                     self._background(now_s)
-                    if self._stimulating and now_s - self._last_update_s > self.deadman_s:
+                    quiet_s = now_s - max(self._last_update_s, self._last_stop_s)  # also retries an unproven stop
+                    if self._may_stimulate and quiet_s > self.deadman_s:
                         self._deadman(now_s)
                     elif self._stimulating and self._session_over():
                         _log.warning("%s: max_session_s of stimulation used up, stopping", self.name)
@@ -466,6 +518,11 @@ class Stimulator(ABC):
                 except StimulatorError as exc:
                     _log.error("%s: %s", self.name, exc)
                     self._pending = self._pending or exc
+                    self._abort()
+                except Exception as exc:  # a bug here must not end the dead-man silently: stop, and tell the loop
+                    _log.exception("%s: the supervisor failed", self.name)
+                    self._pending = self._pending or StimulatorError(
+                        f"{self.name}: the supervisor failed ({type(exc).__name__}: {one_line(exc)})")
                     self._abort()
 
     def _deadman(self, now_s: float) -> None:
@@ -480,7 +537,7 @@ class Stimulator(ABC):
     def _lose(self, exc: BaseException) -> DeviceLost:
         self._lost = f"{self.name}: connection lost ({one_line(exc)})"
         if self._may_stimulate:
-            self._unconfirmed = f"{self._lost}; stimulation may still be on: {EMERGENCY_SWITCH}"
+            self._set_unconfirmed(f"{self._lost}; stimulation may still be on: {EMERGENCY_SWITCH}")
         self._mark_stopped()
         return DeviceLost(self._lost)
 

@@ -215,7 +215,7 @@ def test_population_person_through_the_pty_moves_when_stimulated():
         rest = emulated.rest_angle_deg
         assert abs(emulated.angle_deg - rest) < 8  # noise of about 1 deg, no stimulation
         with make_stimulator("rehastim1", port=emulated.stimulator_path, channels=(1,), current_ranges=(CURRENT_RANGE,),
-                             timeout_s=0.5) as stim:  # fmt: skip
+                             timeout_s=0.1) as stim:  # fmt: skip
             stim.start()
             assert stim.set_intensity(np.array([0.7])).tolist() == [30]  # 10 + 0.7 * 30 = 31, 2 mA grid
             wait_until(lambda: emulated.drive > 0, 5.0)  # after its 0.2 s delay

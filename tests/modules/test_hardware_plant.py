@@ -16,6 +16,7 @@ from fesrl.plants.hardware import (
     HardwarePlant,
     OperatorStop,
     StaleSensorError,
+    UnconfirmedStop,
     grace_s,
 )
 from fesrl.plants.realtime import FixedRateClock
@@ -358,3 +359,27 @@ def test_an_operator_stop_mid_hold_ends_it_at_the_next_tick():
     with pytest.raises(OperatorStop):
         plant.apply(np.array([0.3]), 0.1)
     assert len(stim.sent) == 3 and not stim.is_stimulating
+
+
+class FailingStop(Stimulator):
+    """A driver whose stop raises a plain error (not flagged ``stop_unconfirmed``); ``confirmed``: what it reports."""
+
+    def __init__(self, confirmed: bool) -> None:
+        super().__init__()
+        self.stop_confirmed = confirmed
+
+    def stop(self) -> None:
+        super().stop()
+        raise OSError("write failed")
+
+    def close(self) -> None:
+        Stimulator.stop(self)
+
+
+def test_a_failed_stop_is_swallowed_only_when_the_driver_reports_the_device_stopped():
+    plant, _, _, _ = make_plant(FailingStop(confirmed=False))
+    with pytest.raises(UnconfirmedStop, match=r"write failed.*EMERGENCY SWITCH"):  # was swallowed: "off"
+        plant.stop()
+    plant, _, _, _ = make_plant(FailingStop(confirmed=True))  # e.g. a port lost after an acknowledged stop
+    plant.stop()
+    assert plant.current_ma.tolist() == [0.0]

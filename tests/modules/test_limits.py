@@ -67,6 +67,14 @@ def test_nan_and_inf_become_zero_not_maximum() -> None:
     assert out.tolist() == [0.0, 0.0, 0.0, 0.9, 0.0]
 
 
+def test_one_channel_switched_off_goes_off_at_once_while_another_stays_on() -> None:
+    gate = SafetyGate(2, StimulationLimits(max_slew_per_s=0.1))  # 0.01 per 0.1 s step
+    for _ in range(100):
+        gate.apply([1.0, 1.0], 0.1)
+    assert gate.apply([0.0, 1.0], 0.1).tolist() == [0.0, 1.0]  # was [0.99, 1.0]: a stop delayed by the slew
+    assert gate.apply([0.01, 1.0], 0.1).tolist() == [0.0, 1.0]  # under off_below: off too
+
+
 def test_stop_is_never_delayed_by_the_slew_limit() -> None:
     gate = SafetyGate(1, StimulationLimits(max_slew_per_s=0.1))
     for _ in range(100):

@@ -48,9 +48,9 @@ def answer_after_the_prompt(pipe: Pipe, console: OperatorConsole, keys: bytes, c
         time.sleep(0.01)
     if keys:
         os.write(pipe.write_fd, keys)
-    if close:
-        os.close(pipe.write_fd)
-        pipe.write_fd = -1
+    if close:  # forget the fd before closing it: the test's own close() (after the EOF) must not close it again
+        fd, pipe.write_fd = pipe.write_fd, -1
+        os.close(fd)
 
 
 @pytest.mark.parametrize(("keys", "close", "given"), [(b"y\n", False, True), (b"n\n", False, False),
@@ -95,11 +95,13 @@ def test_a_stop_key_during_a_stage_sets_the_stop_event():
 
 
 class FakeStimulator:
-    """A driver of range 0..ceiling mA in 2 mA steps, recording what it was sent."""
+    """A driver of range 0..full_scale mA (intensity 1) in 2 mA steps, its gate's ceiling at ``max_intensity``,
+    recording what it was sent."""
 
     channels = (1, 2)
 
-    def __init__(self, ceiling_ma: float) -> None:
+    def __init__(self, ceiling_ma: float, max_intensity: float = 1.0) -> None:
+        self.full_scale_ma, self.max_intensity = ceiling_ma / max_intensity, max_intensity
         self.ceiling_ma, self.sent, self.stimulating, self.stops = ceiling_ma, [], False, 0
 
     def start(self) -> None:
@@ -107,7 +109,7 @@ class FakeStimulator:
 
     def set_intensity(self, intensity: np.ndarray) -> np.ndarray:
         assert self.stimulating
-        currents = np.floor(np.clip(intensity, 0, 1) * self.ceiling_ma / 2 + 1e-9) * 2
+        currents = np.floor(np.clip(intensity, 0, self.max_intensity) * self.full_scale_ma / 2 + 1e-9) * 2
         self.sent.append(currents.copy())
         return currents
 
@@ -138,7 +140,7 @@ class ScriptedKeys:
 def ramp(stimulator: FakeStimulator, marks: list[tuple[float, str]], index: int = 0):
     clock = [0.0]
     settings = RampSettings(start_ma=4.0, rate_ma_s=1.0, margin_fraction=0.1, step_ma=2.0, tick_s=0.02)
-    result = measure_channel(stimulator, index, stimulator.ceiling_ma, 300, settings,
+    result = measure_channel(stimulator, index, stimulator.ceiling_ma, stimulator.full_scale_ma, 300, settings,
                              ScriptedKeys(stimulator, marks), clock=lambda: clock[0],
                              sleep=lambda s: clock.__setitem__(0, clock[0] + s))  # fmt: skip
     return result, clock[0]
@@ -222,3 +224,22 @@ def test_the_record_is_in_the_metadata_only_inside_the_session():
         record["device"] = {"name": "rehastim1"}
         assert set(session_metadata()) == {"session_subject", "session_device"}
     assert session_metadata() == {}
+
+
+def test_the_ramp_rises_at_rate_ma_s_when_max_intensity_is_below_1():
+    """Review #6: the ramp driver's range is 0..current_max_ma (40 mA); at max_intensity=0.5 the ceiling is 20 mA,
+    and the current still rises at 1 mA/s from start_ma (normalising by the ceiling doubled both)."""
+    stimulator = FakeStimulator(20.0, max_intensity=0.5)
+    result, elapsed_s = ramp(stimulator, [(10.0, "m"), (16.0, "t")])
+    assert (result.motor_threshold_ma, result.tolerated_ma) == (10.0, 16.0)
+    assert elapsed_s == pytest.approx(12.0, abs=0.1)  # 4 -> 16 mA at 1 mA/s
+    assert np.array(stimulator.sent)[0, 0] == 4.0  # it starts at start_ma, not twice it
+
+
+def test_a_zero_ramp_ceiling_is_one_line_naming_the_values():
+    from fesrl.session.thresholds import ramp_ceilings_ma
+
+    assert ramp_ceilings_ma([1, 2], [40.0, 21.0], 0.5, 2.0) == [20.0, 10.0]
+    with pytest.raises(ValueError, match=r"channel 2: stimulator.max_intensity=0.03 x current_max_ma=20") as caught:
+        ramp_ceilings_ma([1, 2], [40.0, 20.0], 0.03, 1.0)
+    assert "\n" not in str(caught.value)

@@ -26,7 +26,7 @@ from fesrl.runner import episodes
 from fesrl.stim.current import CurrentRange
 from fesrl.stim.limits import StimulationLimits
 from fesrl.stim.rehastim import Stimulator, make_stimulator
-from fesrl.stim.stimulator import SUPERVISOR_PERIOD_S
+from fesrl.stim.stimulator import STOP_ATTEMPTS, SUPERVISOR_PERIOD_S
 from fesrl.termination import EXIT_STOP_UNCONFIRMED
 
 DEVICES = {"rehastim1": ScienceMode1Device, "rehastim2": ScienceMode2Device}
@@ -93,8 +93,8 @@ def server(kind: str) -> Iterator[PtyDeviceServer]:
 
 @pytest.fixture
 def stim(kind: str, server: PtyDeviceServer) -> Iterator[Stimulator]:
-    driver = make_stimulator(kind, port=server.device_path, channels=(1,), current_ranges=[RANGE], timeout_s=0.2,
-                             limits=LIMITS, deadman_s=DEADMAN_S)  # fmt: skip
+    driver = make_stimulator(kind, port=server.device_path, channels=(1,), current_ranges=[RANGE],
+                             timeout_s=DEADMAN_S / (1 + STOP_ATTEMPTS), limits=LIMITS, deadman_s=DEADMAN_S)  # fmt: skip
     yield driver
     driver.close()
 

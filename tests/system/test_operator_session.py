@@ -39,7 +39,9 @@ def test_the_threshold_command_with_a_scripted_operator_sets_the_range(tmp_path)
         assert emulated.stimulator.output()[0].active is False  # stopped at the end
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert "go-ahead given: threshold channel 1" in proc.stdout
-    (channel,) = json.loads((run_dir / "thresholds.json").read_text())["channels"]
+    saved = json.loads((run_dir / "thresholds.json").read_text())
+    assert saved["subject"] == "S02" and saved["device"]["name"] == "rehastim2"  # whose they are (review #10)
+    (channel,) = saved["channels"]
     assert (channel["motor_threshold_ma"], channel["tolerated_ma"]) == (15.0, 30.0)  # RehaStim 2: 1 mA steps
     assert (channel["current_min_ma"], channel["current_max_ma"]) == (15.0, 27.0)  # 30 mA less 10 %
     assert json.loads((run_dir / "session.json").read_text())["record"]["subject"]["id"] == "S02"

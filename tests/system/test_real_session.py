@@ -217,6 +217,7 @@ def test_a_stopped_session_resumes_at_its_first_unfinished_stage(protocol, emula
     stopped = json.loads((run_dir / "session.json").read_text())
     assert stopped["imu_alignment"] and stopped["identification"] and stopped["prepared"]
     assert 1 <= stopped["finetune_episodes"] < 3 and not stopped["evaluated"]
+    assert stopped["stimulated_s"] > 0 and stopped["last_stimulation_end"] <= time.time()  # for the resume's budget
     staircase = (run_dir / "episodes" / "staircase.mcap").stat().st_mtime_ns
     resumed = client(protocol, emulator, "run", tmp_path / "again", *session, f"resume={run_dir}")
     out, err = resumed.communicate(timeout=240)
@@ -229,7 +230,8 @@ def test_a_stopped_session_resumes_at_its_first_unfinished_stage(protocol, emula
     assert metrics["train"]["phases"] == {"pretrain": 2, "finetune": 3}
     assert [row["episode"] for row in metrics["train"]["history"]] == [0, 1, 2, 3, 4]
     assert metrics["eval"]["trajectory"]["rmse"] < 40.0
-    assert json.loads((run_dir / "session.json").read_text())["evaluated"]
+    finished = json.loads((run_dir / "session.json").read_text())
+    assert finished["evaluated"] and finished["stimulated_s"] > stopped["stimulated_s"]  # counted on, not from 0
     again = client(protocol, emulator, "run", tmp_path / "third", *session, f"resume={run_dir}")
     _, err = again.communicate(timeout=60)
     assert again.returncode == 0 and "nothing left to do" in err, err[-2000:]

@@ -42,7 +42,8 @@ KINDS = ["rehastim1", "rehastim2"]
 DEVICES = {"rehastim1": ScienceMode1Device, "rehastim2": ScienceMode2Device}
 CHANNELS = (1, 5)
 CALIBRATIONS = (CurrentRange(10, 40, 200), CurrentRange(8, 30, 300))
-TIMEOUT_S = 0.2
+TIMEOUT_S = 0.1
+"""The ack timeout: ``TIMEOUT_S x (1 + STOP_ATTEMPTS)`` must be at most the default ``deadman_s`` (0.45 s)."""
 REPO = Path(__file__).resolve().parents[2]
 
 
@@ -179,7 +180,10 @@ def test_a_stop_that_is_never_acknowledged_is_raised_by_close(kind, server):
 def test_connecting_to_a_silent_device_times_out(kind, server):
     server.silent = True
     start = time.monotonic()
-    with pytest.raises(StimulatorTimeout, match="within"):
+    # RehaStim 1: an earlier session may have left it stimulating and its connect-time stop got no ack (retried):
+    # unproven, with the emergency line. RehaStim 2: no Init and no mode answer (its watchdog stops it by itself).
+    expected = StopUnconfirmed if kind == "rehastim1" else StimulatorTimeout
+    with pytest.raises(expected, match="EMERGENCY SWITCH" if kind == "rehastim1" else "within"):
         connect(kind, server)
     assert time.monotonic() - start < 1.0 + TIMEOUT_S
 
@@ -267,7 +271,7 @@ def last_update_time(recorder: Recorder) -> float:
 def test_a_hung_loop_is_stopped_by_the_dead_man(kind, server, recorder):
     """The main thread stops updating (blocked in a sleep: the hung ``act``, a stalled log): the emulator's output
     goes to 0 mA within deadman_s plus a tick, and the next call says why."""
-    with connect(kind, server, deadman_s=DEADMAN_S) as stim:
+    with connect(kind, server, deadman_s=DEADMAN_S, timeout_s=DEADMAN_S / (1 + STOP_ATTEMPTS)) as stim:
         stim.start()
         for _ in range(30):  # 0.6 s at 50 Hz
             stim.set_intensity(np.array([0.6, 0.6]))
@@ -285,7 +289,7 @@ def test_a_hung_loop_is_stopped_by_the_dead_man(kind, server, recorder):
 
 def test_the_dead_man_stops_even_while_the_main_thread_holds_nothing_and_waits(kind, server):
     """The main thread blocked for good (waiting on an event that never comes) after its last update."""
-    with connect(kind, server, deadman_s=DEADMAN_S) as stim:
+    with connect(kind, server, deadman_s=DEADMAN_S, timeout_s=DEADMAN_S / (1 + STOP_ATTEMPTS)) as stim:
         stim.start()
         stim.set_intensity(np.array([0.6, 0.6]))
         blocked = threading.Event()
@@ -295,7 +299,7 @@ def test_the_dead_man_stops_even_while_the_main_thread_holds_nothing_and_waits(k
 
 
 def test_a_live_loop_is_never_stopped_by_the_dead_man(kind, server, recorder):
-    with connect(kind, server, deadman_s=DEADMAN_S) as stim:
+    with connect(kind, server, deadman_s=DEADMAN_S, timeout_s=DEADMAN_S / (1 + STOP_ATTEMPTS)) as stim:
         stim.start()
         done = threading.Event()
         thread = keep_updating(stim, done)

@@ -10,7 +10,8 @@ current_min_ma: [10.0]       # motor threshold per channel (mA): the current of 
 current_max_ma: [40.0]       # current at intensity 1 per channel (mA); never exceeded (device maximum: rehastim1/2.yaml)
 pulse_width_us: [300]        # per channel (us), 20-500
 frequency_hz: 50.0           # stimulation frequency (Hz), on the device's 0.5 ms grid
-ack_timeout_s: 0.5           # each command's acknowledgement must arrive within this (s)
+ack_timeout_s: 0.1           # each command's acknowledgement must arrive within this (s; a RehaStim answers in a few
+                             # ms); ack_timeout_s x (1 + 3 stop attempts) must be at most deadman_s (docs/safety.md)
 max_intensity: 1.0           # safety gate: normalised ceiling per channel, in (0, 1]
 max_slew_per_s: 2.0          # safety gate: largest intensity change per s (null: none)
 max_slew_ma_per_s: null      # safety gate: largest current change per s per channel (mA/s; null: none); the tighter
