@@ -58,8 +58,9 @@ def test_the_matrix_covers_every_shipped_choice() -> None:
 
 @pytest.mark.parametrize(("scenario", "controller", "stimulator", "profile"), MATRIX)
 def test_every_combination_composes_and_is_checked(scenario: str, controller: str, stimulator: str, profile: str):
-    ports = ["++stimulator.port=/dev/null", "scenario.sensor.upper_arm_port=/dev/null",
-             "scenario.sensor.forearm_port=/dev/null"] if scenario == "real" else []  # fmt: skip  # ports that exist
+    ports = ["++stimulator.port=/dev/null", "scenario.sensor.upper_arm_port=/dev/null",  # ports that exist, and no
+             "scenario.sensor.forearm_port=/dev/null", "session.go_ahead=auto",  # terminal to ask (tests/system:
+             ] if scenario == "real" else []  # fmt: skip  # test_operator_session.py refuses that)
     cfg = composed([f"scenario={scenario}", f"controller={controller}", f"stimulator={stimulator}",
                     f"profile={profile}", "command=run", *ports])  # fmt: skip
     assert (cfg.scenario.name, cfg.controller.name, cfg.stimulator.name, cfg.profile_name) == (
@@ -81,7 +82,8 @@ def test_every_combination_composes_and_is_checked(scenario: str, controller: st
     [
         (["command=eval", "controller=sac_gru"], "fesrl eval controller=sac_gru needs a trained checkpoint"),
         (["command=eval", "controller=sac_mlp", "scenario=cycling"], "fesrl eval controller=sac_mlp needs a trained"),
-        (["command=tune", "controller=pid", "scenario=real", "stimulator=rehastim2"], "scenario=real: `fesrl train"),
+        (["command=tune", "controller=pid", "scenario=real", "stimulator=rehastim2", "session.go_ahead=auto"],
+         "scenario=real: `fesrl train"),
         (["command=tune", "controller=pid", "controller.tune.tv_weight=-1"], "controller.tune.tv_weight=-1"),
     ],
 )
