@@ -141,7 +141,7 @@ def bench(
     try:
         with initialize_config_module(config_module="fesrl.configs", version_base="1.3"):
             cfg = compose("config", [*device_overrides, "scenario=real", f"stimulator={protocol}", "controller=pid",
-                                     "command=eval", "progress=false",
+                                     "command=eval", "progress=false", "session.go_ahead=auto",  # no one to ask
                                      f"scenario.sensor.max_sample_age_s={max_sample_age_s}", *overrides])  # fmt: skip
         with tempfile.TemporaryDirectory() as run_dir, hardware_plant(cfg, Path(run_dir)) as plant:
             if collector == "default":

@@ -108,7 +108,7 @@ def test_mismatched_or_broken_checkpoint_is_one_line_exit_2(tmp_path: Path) -> N
     result = fesrl("eval", "controller=sac_gru", f"controller.checkpoint={broken}", cwd=tmp_path)
     assert result.returncode == 2 and "cannot read checkpoint" in result.stderr and "Traceback" not in result.stderr
     result = fesrl("eval", "controller=sac_gru", cwd=tmp_path)
-    assert result.returncode == 2 and "controller.checkpoint=None" in result.stderr
+    assert result.returncode == 2 and "needs a trained checkpoint" in result.stderr
 
 
 def test_resume_says_when_nothing_is_left_and_refuses_settings_the_checkpoint_ignores(tmp_path: Path) -> None:

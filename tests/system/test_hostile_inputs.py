@@ -127,7 +127,7 @@ def group_cases() -> list[tuple[list[str], str]]:
         (["scenario.test_trajectories=[nope]"], "nope"), (["scenario.test_trajectories=[]"], "test_trajectories"),
         (["scenario=horizontal", "scenario.test_trajectories=[ramp]"], "ramp"),
         (["stimulator=rehastim1"], "rehastim1"), (["stimulator=rehastim2", "scenario=cycling"], "rehastim2"),
-        (["scenario=real", "stimulator=rehastim1"], "port"),
+        (["scenario=real", "stimulator=rehastim1", "session.go_ahead=auto"], "port"),
         (["scenario=real", "stimulator=sim", "scenario.finetune.episodes=-1"], "episodes"),
         (["controller.checkpoint=/nonexistent/latest.pt"], "latest.pt"),
         (["resume=/nonexistent/run"], "/nonexistent/run"),
@@ -153,7 +153,7 @@ def file_cases() -> list[tuple[list[str], str]]:
 def real_cases() -> list[tuple[list[str], str]]:
     ports = ["stimulator.port=/dev/null", "scenario.sensor.upper_arm_port=/dev/null",
              "scenario.sensor.forearm_port=/dev/null"]  # fmt: skip  # they exist: the value under test is checked
-    real = ["scenario=real", "stimulator=rehastim1", *ports]
+    real = ["scenario=real", "stimulator=rehastim1", "session.go_ahead=auto", *ports]  # no terminal here to ask
     bad = {
         "stimulator.channels": ["[9]", "[0]", "[]", "[1,1]", "[abc]"],
         "stimulator.current_max_ma": ["[200]", "[-5]", "[5]", "[nan]"],
@@ -166,7 +166,8 @@ def real_cases() -> list[tuple[list[str], str]]:
     }
     cases = [([*real, f"{key}={value}"], key.rsplit(".", 1)[-1]) for key, values in bad.items() for value in values]
     cases += [([*real, "stimulator.port=/nonexistent/tty"], "/nonexistent/tty"),
-              (["scenario=real", "stimulator=rehastim2", *ports[1:], "stimulator.port=/nonexistent/tty"], "tty"),
+              (["scenario=real", "stimulator=rehastim2", "session.go_ahead=auto", *ports[1:],
+                "stimulator.port=/nonexistent/tty"], "tty"),
               ([*real, "scenario.sensor.forearm_port=/nonexistent/imu"], "/nonexistent/imu"),
               ([*real, "scenario.finetune.episodes=-1"], "episodes"),
               ([*real, "scenario.sensor.max_sample_age_s=0"], "max_sample_age_s"),
