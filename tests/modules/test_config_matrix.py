@@ -57,6 +57,7 @@ def test_the_matrix_covers_every_shipped_choice() -> None:
 
 
 @pytest.mark.parametrize(("scenario", "controller", "stimulator", "profile"), MATRIX)
+@pytest.mark.slow
 def test_every_combination_composes_and_is_checked(scenario: str, controller: str, stimulator: str, profile: str):
     ports = ["++stimulator.port=/dev/null", "scenario.sensor.upper_arm_port=/dev/null",  # ports that exist, and no
              "scenario.sensor.forearm_port=/dev/null", "session.go_ahead=auto",  # terminal to ask (tests/system:

@@ -183,6 +183,7 @@ def run_emulate(*overrides: str, timeout: float = 60) -> subprocess.CompletedPro
         ("stimulator.emulator.strength=1.5", "conflicts with strength"),
     ],
 )
+@pytest.mark.slow
 def test_cli_refuses_bad_person_values_in_one_line(override, says):
     extra = [] if "person=" in override else ["stimulator.emulator.person=population"]
     result = run_emulate(override, *extra)

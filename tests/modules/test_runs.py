@@ -39,6 +39,7 @@ def metrics_json(sweep: Path, controller: str, seed: int) -> dict:
                        "metrics.json").read_text())  # fmt: skip
 
 
+@pytest.mark.slow
 def test_load_a_sweep_gives_every_controller_and_seed_with_its_metrics(made: dict[str, Path]) -> None:
     results = fesrl.runs.load(made["sweep"])
     assert results.skipped == [] and len(results.sweeps) == 1 and len(results.sweeps[0].jobs or ()) == 4

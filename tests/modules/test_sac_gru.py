@@ -305,6 +305,7 @@ def test_a_paper_sized_agent_acts_within_the_channel_range() -> None:
     assert np.all((actions >= 0.0) & (actions <= 1.0)) and np.unique(actions).size > 1  # explores
 
 
+@pytest.mark.slow
 def test_short_training_lowers_tracking_error() -> None:
     config = SACGRUConfig(
         hidden_sizes=(64, 64),

@@ -31,6 +31,7 @@ def test_bench_sim_smoke(tmp_path: Path) -> None:
     assert "realtime x" in result.stdout
 
 
+@pytest.mark.slow
 def test_bench_learning_smoke(tmp_path: Path) -> None:
     out = tmp_path / "bench_learning.json"
     result = run_script("bench_learning.py", "--smoke", "--runs-dir", str(tmp_path / "runs"), "--out", str(out),

@@ -47,6 +47,7 @@ def test_eval_writes_config_metrics_mcap_and_figure(tmp_path: Path, short_csv: P
     assert (run_dir / "figures" / "eval_short.png").stat().st_size > 10_000
 
 
+@pytest.mark.slow
 def test_paper_exact_cycling_pid_eval_has_de_sousas_gains_and_a_muscle_pattern_figure(tmp_path: Path) -> None:
     csv = tmp_path / "cadence.csv"
     csv.write_text("time_s,target\n0,35\n6,35\n")
@@ -60,6 +61,7 @@ def test_paper_exact_cycling_pid_eval_has_de_sousas_gains_and_a_muscle_pattern_f
     assert (run_dir / "figures" / "muscle_pattern_cadence.svg").is_file()
 
 
+@pytest.mark.slow
 def test_tune_then_eval_with_the_tuned_gains_file(tmp_path: Path, short_csv: Path) -> None:
     tune_dir = tmp_path / "tune"
     result = fesrl(
@@ -88,6 +90,7 @@ def test_tune_then_eval_with_the_tuned_gains_file(tmp_path: Path, short_csv: Pat
     assert (eval_dir / "metrics.json").is_file()
 
 
+@pytest.mark.slow
 def test_multirun_sweeps_seeds(tmp_path: Path, short_csv: Path) -> None:
     sweep = tmp_path / "sweep"
     result = fesrl(
@@ -132,6 +135,7 @@ def test_cfg_job_prints_the_config(tmp_path: Path) -> None:
         (["controller=pid", "scenario.env.control_period_s=1.5"], "scenario.env.control_period_s=1.5 must be <= 1.0"),
     ],
 )
+@pytest.mark.slow
 def test_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path: Path, args: list[str], message: str) -> None:
     result = fesrl("eval", *args, cwd=tmp_path)
     assert result.returncode == 2, (result.stdout, result.stderr)
@@ -152,6 +156,7 @@ def test_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path: Path, args: l
         ({"gains": {"kp": -1, "ki": 0, "kd": 0}}, [], "has broken contents: PID gain kp must be finite and >= 0"),
     ],
 )
+@pytest.mark.slow
 def test_gains_file_for_another_period_or_scenario_is_refused_before_anything_is_written(
     tmp_path: Path, change: dict[str, object], args: list[str], message: str
 ) -> None:

@@ -35,6 +35,7 @@ def weights(run_dir: Path) -> dict[str, torch.Tensor]:
 
 
 @pytest.mark.parametrize("controller", ["sac_gru", "sac_mlp"])
+@pytest.mark.slow
 def test_train_logs_every_episode_and_checkpoints(tmp_path: Path, controller: str) -> None:
     run = tmp_path / "run"
     result = fesrl("train", f"controller={controller}", "controller.train.episodes=3", *TINY, f"hydra.run.dir={run}",
@@ -47,6 +48,7 @@ def test_train_logs_every_episode_and_checkpoints(tmp_path: Path, controller: st
     assert (run / "figures" / "training.png").is_file() and (run / "training.csv").is_file()
 
 
+@pytest.mark.slow
 def test_progress_bars_stay_out_of_pipes(tmp_path: Path) -> None:
     tiny = [o for o in TINY if o != "progress=false"]
     result = fesrl("train", "controller.train.episodes=2", *tiny, "progress=true", f"hydra.run.dir={tmp_path / 'run'}",
@@ -55,6 +57,7 @@ def test_progress_bars_stay_out_of_pipes(tmp_path: Path) -> None:
     assert "\r" not in result.stderr and "it/s" not in result.stderr and "s/it" not in result.stderr
 
 
+@pytest.mark.slow
 def test_resume_reaches_the_same_weights_as_an_uninterrupted_run(tmp_path: Path) -> None:
     whole, split = tmp_path / "whole", tmp_path / "split"
     assert fesrl("train", "controller.train.episodes=3", "controller=sac_gru", *TINY, f"hydra.run.dir={whole}",
@@ -69,6 +72,7 @@ def test_resume_reaches_the_same_weights_as_an_uninterrupted_run(tmp_path: Path)
     assert all(torch.equal(a[k], b[k]) for k in a)
 
 
+@pytest.mark.slow
 def test_run_resume_trains_on_and_evaluates_in_the_resumed_directory(tmp_path: Path) -> None:
     run = tmp_path / "run"
     short = ["scenario=horizontal", "task.trajectory=" + str(write_trajectory(tmp_path / "t.csv")), *TINY]
@@ -94,6 +98,7 @@ def write_trajectory(path: Path) -> Path:
     return path
 
 
+@pytest.mark.slow
 def test_mismatched_or_broken_checkpoint_is_one_line_exit_2(tmp_path: Path) -> None:
     run = tmp_path / "run"
     assert fesrl("train", "controller=sac_gru", "controller.train.episodes=1", *TINY, f"hydra.run.dir={run}",
@@ -111,6 +116,7 @@ def test_mismatched_or_broken_checkpoint_is_one_line_exit_2(tmp_path: Path) -> N
     assert result.returncode == 2 and "needs a trained checkpoint" in result.stderr
 
 
+@pytest.mark.slow
 def test_resume_says_when_nothing_is_left_and_refuses_settings_the_checkpoint_ignores(tmp_path: Path) -> None:
     run = tmp_path / "run"
     assert fesrl("train", "controller.train.episodes=1", *TINY, f"hydra.run.dir={run}", cwd=tmp_path).returncode == 0
@@ -142,6 +148,7 @@ def test_resume_says_when_nothing_is_left_and_refuses_settings_the_checkpoint_ig
 
 
 @pytest.mark.parametrize(("trained", "used"), [("sac_gru", "sac_mlp"), ("sac_mlp", "sac_gru")])
+@pytest.mark.slow
 def test_checkpoint_of_the_other_controller_is_refused_before_anything_is_written(
     tmp_path: Path, trained: str, used: str
 ) -> None:
@@ -172,6 +179,7 @@ def test_checkpoint_of_the_other_controller_is_refused_before_anything_is_writte
         (["scenario=horizontal", "profile=paper_exact"], (False, False, None, None, True)),
     ],
 )  # fmt: skip
+@pytest.mark.slow
 def test_scenario_agent_block_sets_the_defaults_and_the_command_line_wins(
     overrides: list[str], expected: tuple[object, ...]
 ) -> None:

@@ -134,6 +134,7 @@ def rides() -> dict[float, dict[str, float]]:
     return {a: _ride(a) for a in ACTIVATIONS}
 
 
+@pytest.mark.slow
 def test_pattern_keeps_the_crank_turning(rides: dict[float, dict[str, float]]) -> None:
     ride = rides[ACTIVATION_FOR_30_RPM]
     assert ride["mean_rpm"] >= 30.0

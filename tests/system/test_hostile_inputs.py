@@ -234,6 +234,7 @@ class ReachedHydra(AssertionError):
 @pytest.mark.parametrize(("command", "overrides", "fragment"),
                          [(("eval" if any(o.startswith("controller.checkpoint") for o in ov) else "run"), ov, frag)
                           for ov, frag in CASES])  # fmt: skip
+@pytest.mark.slow
 def test_a_hostile_input_is_one_line_exit_2_and_nothing_written(
     command: str, overrides: list[str], fragment: str, inputs: Path, tmp_path: Path,
     monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str],

@@ -17,6 +17,7 @@ def test_schedule_is_a_staircase_after_a_rest():
         StaircaseSchedule(levels=(1.5,))
 
 
+@pytest.mark.slow
 def test_identification_recovers_strength_and_threshold():
     dt = 0.1
     u = StaircaseSchedule(hold_s=2.0, rest_s=1.0).intensities(dt)

@@ -163,6 +163,7 @@ def test_fesrl_recover_refuses_what_is_not_mcap_with_one_line(tmp_path: Path) ->
     assert missing.returncode == 2 and "no such file" in missing.stderr
 
 
+@pytest.mark.slow
 def test_a_killed_fesrl_eval_is_recovered_by_fesrl_recover_on_its_run_directory(tmp_path: Path) -> None:
     """The real command, killed while it writes an evaluation episode (a 1 h trajectory: over a minute of wall time)."""
     csv = tmp_path / "long.csv"

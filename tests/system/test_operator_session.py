@@ -29,6 +29,7 @@ def test_a_non_interactive_run_without_the_opt_out_is_refused_before_any_device_
     assert port not in proc.stderr and not (tmp_path / "run").exists()  # the port was never even looked at
 
 
+@pytest.mark.slow
 def test_the_threshold_command_with_a_scripted_operator_sets_the_range(tmp_path):
     with EmulatedPerson("rehastim2") as emulated:
         run_dir = tmp_path / "thr"
@@ -47,6 +48,7 @@ def test_the_threshold_command_with_a_scripted_operator_sets_the_range(tmp_path)
     assert json.loads((run_dir / "session.json").read_text())["record"]["subject"]["id"] == "S02"
 
 
+@pytest.mark.slow
 def test_a_declined_go_ahead_ends_the_session_without_stimulating(tmp_path):
     events: list[str] = []
     with EmulatedPerson("rehastim1", on_event=events.append) as emulated:

@@ -45,6 +45,7 @@ def test_steady_angle_rises_monotonically_and_gradually_with_intensity() -> None
 
 @pytest.mark.parametrize("model", ["riener", "3cc"])
 @pytest.mark.parametrize("scenario", ["vertical", "horizontal", "cycling"])
+@pytest.mark.slow
 def test_constant_stimulation_halves_the_force_in_one_to_three_minutes_and_rest_recovers_it(
     scenario: str, model: str
 ) -> None:
@@ -66,6 +67,7 @@ def shipped_pid(scenario: str, env: gym.Env) -> PidController:
         ("cycling", "cadence_steps"),
     ],
 )
+@pytest.mark.slow
 def test_every_test_stays_feasible_at_the_fatigue_the_shipped_pid_ends_it_with(scenario: str, trajectory: str) -> None:
     env = make_env(scenario)
     tired = end_of_test_fitness(env, shipped_pid(scenario, env), trajectory)

@@ -8,6 +8,10 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
+pytestmark = pytest.mark.slow  # a whole recipe per person: minutes
+
 SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "population_eval.py"
 TINY = [
     "controller.train.episodes=2", "controller.agent.updates_per_episode=10", "controller.agent.warmup_episodes=1",

@@ -21,6 +21,8 @@ import pytest
 
 from fesrl.logging.mcap_read import read_episode
 
+pytestmark = pytest.mark.slow  # whole real-time sessions over ptys: 20-110 s each
+
 FESRL = [sys.executable, "-m", "fesrl.cli"]
 EVENT = re.compile(r"^stimulation (on|off).*monotonic ([0-9.]+) s")
 TOLERANT = ["scenario.sensor.max_sample_age_s=0.3", "scenario.sensor.alignment_samples=10", "progress=false",

@@ -35,6 +35,7 @@ def rmse_values(sweep: Path, controller: str, key: str = "eval") -> list[float]:
     return [json.loads(p.read_text())[key]["short"]["rmse"] for p in runs]
 
 
+@pytest.mark.slow
 def test_joblib_sweep_of_two_controllers_and_two_seeds_then_report(tmp_path: Path, short_csv: Path) -> None:
     sweep = tmp_path / "sweep"
     result = fesrl(
@@ -77,6 +78,7 @@ def test_joblib_sweep_of_two_controllers_and_two_seeds_then_report(tmp_path: Pat
     assert "| pid (tuned) (n=1) |" in text and "| sac_gru - pid (tuned) | 1 |" in text
 
 
+@pytest.mark.slow
 def test_submitit_local_sweep_then_report(tmp_path: Path, short_csv: Path) -> None:
     sweep = tmp_path / "sweep"
     result = fesrl(

@@ -67,6 +67,7 @@ def long_csv(tmp_path: Path) -> Path:
     return path
 
 
+@pytest.mark.slow
 def test_sigterm_during_eval_is_one_line_exit_143_and_a_finished_log(tmp_path: Path, long_csv: Path) -> None:
     run_dir = tmp_path / "run"
     episode = run_dir / "episodes" / "eval_long.mcap"
@@ -79,6 +80,7 @@ def test_sigterm_during_eval_is_one_line_exit_143_and_a_finished_log(tmp_path: P
     assert read_episode(episode).complete and not (run_dir / "metrics.json").exists()
 
 
+@pytest.mark.slow
 def test_sigterm_during_tune_is_one_line_exit_143(tmp_path: Path) -> None:
     run_dir = tmp_path / "run"
     proc = start("tune", "controller=pid", "controller.tune.evaluations=10000", "controller.tune.workers=2",
@@ -90,6 +92,7 @@ def test_sigterm_during_tune_is_one_line_exit_143(tmp_path: Path) -> None:
     assert not (run_dir / "pid_gains.yaml").exists()
 
 
+@pytest.mark.slow
 def test_a_preempted_train_exits_143_and_resumes_to_completion(tmp_path: Path) -> None:
     """What SLURM does to a job at its time limit or on preemption: SIGTERM, then ``resume=<dir>``."""
     run_dir = tmp_path / "run"
@@ -126,6 +129,7 @@ def test_a_preempted_train_exits_143_and_resumes_to_completion(tmp_path: Path) -
     assert opens_in_make_reader(run_dir / "episodes" / f"train_{done + 1:04d}.mcap") > 0
 
 
+@pytest.mark.slow
 def test_a_second_eval_in_a_directory_in_use_is_refused_and_touches_nothing(tmp_path: Path, long_csv: Path) -> None:
     run_dir = tmp_path / "run"
     episode = run_dir / "episodes" / "eval_long.mcap"
@@ -155,6 +159,7 @@ def test_a_second_eval_in_a_directory_in_use_is_refused_and_touches_nothing(tmp_
 
 
 @pytest.mark.parametrize("protocol", ["rehastim2"])
+@pytest.mark.slow
 def test_sigterm_in_a_real_session_stops_stimulation_first_then_ends_like_the_rest(protocol, tmp_path) -> None:
     """``scenario=real`` against the emulated RehaStim: the stimulator's stop path runs, then the same one line."""
     from .test_real_session import Emulator, stimulating_eval

@@ -21,6 +21,8 @@ import pytest
 from .test_cli import FESRL, fesrl
 from .test_report_multirun import TINY
 
+pytestmark = pytest.mark.slow  # SLURM sweeps: a minute or more
+
 SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "slurm_cluster.sh"
 # The few launcher fields a user sets (README): partition, wall time, memory, CPUs. One CPU per job, so that both
 # jobs of the sweep run at once on a 2-core node.
