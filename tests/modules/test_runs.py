@@ -58,6 +58,7 @@ def test_load_a_sweep_gives_every_controller_and_seed_with_its_metrics(made: dic
     assert one.run_dir == made["sweep"] / "3_vertical_pid_seed1" and one.mcap.is_file()
 
 
+@pytest.mark.slow  # the module's sweep fixture runs real fesrl sweeps (~40 s)
 def test_curves_are_the_training_history_as_arrays(made: dict[str, Path]) -> None:
     results = fesrl.runs.load(made["sweep"])
     seeds, errors = results.curve_matrix("vertical", "sac_gru")
@@ -70,6 +71,7 @@ def test_curves_are_the_training_history_as_arrays(made: dict[str, Path]) -> Non
     assert results.curve_matrix("vertical", "pid")[1].shape == (0, 0)  # the PID does not train by episodes
 
 
+@pytest.mark.slow  # the module's sweep fixture runs real fesrl sweeps (~40 s)
 def test_rows_are_flat_and_name_the_job(made: dict[str, Path]) -> None:
     rows = fesrl.runs.load(made["sweep"]).rows()
     assert len(rows) == 6
@@ -82,6 +84,7 @@ def test_rows_are_flat_and_name_the_job(made: dict[str, Path]) -> None:
     assert all(isinstance(v, str | int | float) or v is None for r in rows for v in r.values())
 
 
+@pytest.mark.slow  # the module's sweep fixture runs real fesrl sweeps (~40 s)
 def test_a_train_only_run_gives_its_curve_but_no_evaluation(made: dict[str, Path]) -> None:
     results = fesrl.runs.load(made["train"])
     assert results.evaluations == [] and results.rows() == []
@@ -95,6 +98,7 @@ def test_a_train_only_run_gives_its_curve_but_no_evaluation(made: dict[str, Path
     assert len(both.training(scenario="vertical", controller="sac_gru")) == 3
 
 
+@pytest.mark.slow  # the module's sweep fixture runs real fesrl sweeps (~40 s)
 def test_the_report_reads_what_the_loader_reads(made: dict[str, Path], tmp_path: Path) -> None:
     rmse = fesrl.runs.load(made["sweep"]).metric("rmse", trajectory="short")
     text = write_report([made["sweep"]], tmp_path / "report").read_text()
@@ -110,6 +114,7 @@ def test_nothing_to_load_is_a_skip_not_an_exception(tmp_path: Path) -> None:
         fesrl.runs.load()
 
 
+@pytest.mark.slow  # the module's sweep fixture runs real fesrl sweeps (~40 s)
 @pytest.mark.skipif(not HAS_PANDAS, reason="pandas is optional and not installed")
 def test_to_pandas(made: dict[str, Path]) -> None:
     results = fesrl.runs.load(made["sweep"])
@@ -121,6 +126,7 @@ def test_to_pandas(made: dict[str, Path]) -> None:
     assert len(curves) == 4 and curves.groupby("seed")["episode"].max().tolist() == [1, 1]
 
 
+@pytest.mark.slow  # the module's sweep fixture runs real fesrl sweeps (~40 s)
 @pytest.mark.skipif(HAS_PANDAS, reason="pandas is installed")
 def test_to_pandas_without_pandas_says_so_in_one_line(made: dict[str, Path]) -> None:
     with pytest.raises(ImportError, match=r"needs pandas \(pip install pandas\); rows\(\) gives plain dicts"):

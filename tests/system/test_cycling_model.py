@@ -142,6 +142,7 @@ def test_pattern_keeps_the_crank_turning(rides: dict[float, dict[str, float]]) -
     assert ride["revolutions"] > 30.0
 
 
+@pytest.mark.slow
 def test_cadence_rises_with_activation(rides: dict[float, dict[str, float]]) -> None:
     means = [rides[a]["mean_rpm"] for a in ACTIVATIONS]
     assert all(later > earlier + 5.0 for earlier, later in itertools.pairwise(means)), means
