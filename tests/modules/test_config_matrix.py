@@ -99,6 +99,7 @@ def test_the_pid_passes_the_check_for_every_command(command: str) -> None:
     check(composed([f"command={command}", "controller=pid"]))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("scenario", ["vertical", "horizontal", "cycling"])
 def test_paper_exact_is_the_papers_reward_and_de_sousas_cycling_gains(scenario: str) -> None:
     from fesrl.runner.build import build_pid

@@ -92,6 +92,7 @@ def test_collect_labels_pid_sources_and_names_what_it_skips(runs: Path, tmp_path
     assert [c.seed for c in collection.curves] == [0, 1, 2]  # a skipped run adds no training curve
 
 
+@pytest.mark.slow
 def test_report_tables_paired_tests_and_figures(runs: Path, tmp_path: Path) -> None:
     out = tmp_path / "report"
     text = write_report([runs], out, "fesrl report sweep").read_text()
@@ -122,6 +123,7 @@ def test_report_tables_paired_tests_and_figures(runs: Path, tmp_path: Path) -> N
     assert "Tracking, seed 0" in text and "## Skipped runs\n\nNone." in text
 
 
+@pytest.mark.slow
 def test_unreadable_log_and_duplicate_runs_are_noted_not_fatal(runs: Path, tmp_path: Path) -> None:
     (runs / "0_vertical_sac_gru_seed0" / "episodes" / "eval_ramp.mcap").write_bytes(b"garbage")
     write_run(tmp_path / "again", "pid", 0, 0.35)

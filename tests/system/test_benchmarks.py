@@ -49,6 +49,7 @@ def test_bench_learning_smoke(tmp_path: Path) -> None:
     assert summary["episodes"] == 3 and summary["final_error"] == row["final_error"]
 
 
+@pytest.mark.slow
 def test_bench_realtime_smoke(tmp_path: Path) -> None:
     out = tmp_path / "bench_realtime.json"
     result = run_script("bench_realtime.py", "--duration-s", "1", "--protocols", "rehastim1", "--out", str(out),

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import gymnasium as gym
 import numpy as np
+import pytest
 from gymnasium.utils.env_checker import check_env
 
 import fesrl  # noqa: F401
@@ -42,6 +43,7 @@ def test_cadence_rises_with_intensity_and_constraints_hold() -> None:
     assert pedal_constraint_error_m(plant.model, plant.data) < 0.002
 
 
+@pytest.mark.slow
 def test_fatigue_slows_the_crank_at_constant_stimulation() -> None:
     env = gym.make("fesrl/Cycling-v0", fatigue="riener")
     cadence = ride(env, 0.8, 150.0)

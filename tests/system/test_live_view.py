@@ -139,6 +139,7 @@ def test_publishing_calling_a_service_or_setting_a_parameter_is_refused() -> Non
     assert "does not support services" in text
 
 
+@pytest.mark.slow
 def test_a_client_that_never_reads_does_not_block_the_writer(tmp_path: Path) -> None:
     view = LiveView.start(port=0, queue_size=64)
     stuck = socket.create_connection(("127.0.0.1", view.port))  # a raw TCP client: never completes, never reads

@@ -53,6 +53,7 @@ def read_reports(report: Path) -> list[tuple[int, float]]:
     return [(int(i), float(t)) for i, t in (line.split() for line in lines if line.count(" ") == 1)]
 
 
+@pytest.mark.slow
 def test_sigkill_mid_episode_keeps_steps_older_than_one_second(tmp_path: Path) -> None:
     path, report = tmp_path / "episode.mcap", tmp_path / "steps.txt"
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(Path(__file__).parents[2]), *sys.path])}
