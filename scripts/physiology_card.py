@@ -183,9 +183,9 @@ def main(argv: list[str] | None = None) -> int:
         figure(args.out / ("physiology_card" if len(presets) == 1 else f"physiology_card_{preset}"), preset, curves)
     print("| person | scenario | target | bound | measured | met |\n|---|---|---|---|---|---|")
     for row in rows:
-        verdict = ("feasible" if row.passed else "**infeasible**") if row.feasibility else (
+        met = ("feasible" if row.passed else "**infeasible**") if row.feasibility else (
             "yes" if row.passed else "**NO**")  # fmt: skip
-        print(f"| {row.preset} | {row.scenario} | {row.target} | {row.bound} | {row.value:.3g} | {verdict} |")
+        print(f"| {row.preset} | {row.scenario} | {row.target} | {row.bound} | {row.value:.3g} | {met} |")
     (args.out / "physiology_card.json").write_text(json.dumps([row.__dict__ for row in rows], indent=1) + "\n")
     text, code = verdict(rows)
     print(f"{text}; written to {args.out}")

@@ -143,3 +143,19 @@ def test_the_cards_verdict_fails_only_a_calibrated_preset() -> None:
     assert code == 0 and "population: slope" in text and "nominal: cadence_steps" in text
     text, code = card.verdict([*facts, Row("nominal", "vertical", "rest angle", "<= 10", 12.0, False)])
     assert code == 1 and "(1 missed by a calibrated preset)" in text
+
+
+@pytest.mark.slow
+def test_the_documented_card_command_succeeds_for_the_calibrated_person(tmp_path: Path) -> None:
+    """``python scripts/physiology_card.py`` as documented (here for ``nominal`` only): exit 0, its table and JSON."""
+    import json
+    import subprocess
+    import sys
+
+    script = Path(__file__).resolve().parents[2] / "scripts" / "physiology_card.py"
+    result = subprocess.run([sys.executable, str(script), "--preset", "nominal", "--out", str(tmp_path)],
+                            capture_output=True, text=True, timeout=900)  # fmt: skip
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert "targets met (0 missed by a calibrated preset)" in result.stdout
+    rows = json.loads((tmp_path / "physiology_card.json").read_text())
+    assert len(rows) == 24 and all(row["passed"] for row in rows if not row["feasibility"])
