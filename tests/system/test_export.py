@@ -86,6 +86,8 @@ def assert_equals_mcap(steps: dict[str, np.ndarray], name: str, episode: Episode
 @pytest.mark.parametrize("fmt", FORMATS)
 def test_a_simulated_run_exports_the_mcap_values_with_its_metrics_and_config(run_dir: Path, tmp_path: Path,
                                                                              fmt: str) -> None:  # fmt: skip
+    if fmt == "parquet":
+        pytest.importorskip("pyarrow", reason="parquet needs the optional extra: pip install 'fesrl[parquet]'")
     out = tmp_path / fmt
     main(["export", str(run_dir), "--format", fmt, "--out", str(out)])
     episode = read_episode(run_dir / "episodes" / "eval_short.mcap")
@@ -151,6 +153,8 @@ def killed_log(path: Path, steps: int) -> None:
 
 @pytest.mark.parametrize("fmt", FORMATS)
 def test_a_killed_runs_unfinished_log_exports_as_recover_reads_it(tmp_path: Path, fmt: str) -> None:
+    if fmt == "parquet":
+        pytest.importorskip("pyarrow", reason="parquet needs the optional extra: pip install 'fesrl[parquet]'")
     run = tmp_path / "killed"
     killed_log(run / "episodes" / "eval_a.mcap", steps=40)
     (run / "config.yaml").write_text("person:\n  name: nominal\n")

@@ -154,13 +154,15 @@ def test_a_client_that_never_reads_does_not_block_the_writer(tmp_path: Path) -> 
             return ws  # open, subscribed, never read again
 
         ws = asyncio.run(subscribe_and_stop_reading())
-        longest_s = 0.0
+        step_s = []
         with EpisodeWriter(tmp_path / "b.mcap", tee=view) as writer:
             for i in range(3000):
                 started = time.perf_counter()
                 write_steps(writer, range(i, i + 1))
-                longest_s = max(longest_s, time.perf_counter() - started)
-        assert longest_s < 0.25, longest_s  # a safety bound, far above a step's ~0.1 ms; the bench measures
+                step_s.append(time.perf_counter() - started)
+        # Bounds far above a step's ~0.1 ms, robust to this shared machine's own pauses (up to ~0.2 s, once per 2
+        # min: docs/realtime.md): a writer that waited on the stuck clients would block for good. The bench measures.
+        assert np.percentile(step_s, 99) < 0.05 and max(step_s) < 2.0, (np.percentile(step_s, 99), max(step_s))
         assert len(read_episode(tmp_path / "b.mcap").time_s) == 3000
         del ws
     finally:
