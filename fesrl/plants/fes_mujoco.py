@@ -1,13 +1,16 @@
 """A MuJoCo musculoskeletal model driven through FES physiology: the simulated plants' shared engine.
 
-Per control period: the gated intensity of each channel goes through its recruitment curve to the activation
-target of the muscles that channel reaches; activation follows first-order dynamics (solved exactly); fatigue
-advances at the period's mean activation; MuJoCo gets ``ctrl = recruitable_fraction * fitness * mean activation``
-(see ``fesrl.plants.mujoco_muscles``: this scales active force only) and steps ``n`` physics steps in one call.
+Per control period: the intensity of each channel (the device model's output, ``fesrl.envs.stimulation``) goes
+through its recruitment curve to the activation target of the muscles that channel reaches; activation follows
+first-order dynamics (solved exactly), and MuJoCo gets ``ctrl = recruitable_fraction * fitness * activation``
+averaged over each ``ACTIVATION_STEP_S`` of the period (see ``fesrl.plants.mujoco_muscles``: this scales active
+force only), so the force follows the activation within a control period at the hardware loop's rate, as on a
+person; fatigue advances once per period at the period's mean activation (its time constants are tens of seconds).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import mujoco
@@ -18,6 +21,11 @@ from fesrl.physiology.fatigue import FatigueModel, RienerParams, ThreeCompartmen
 from fesrl.physiology.recruitment import Recruitment, recruit_channels
 from fesrl.plants.base import Measurement
 from fesrl.plants.mujoco_muscles import actuator_ids
+
+ACTIVATION_STEP_S = 0.02
+"""Longest span (s) over which MuJoCo gets one mean activation: the 50 Hz hardware loop's tick
+(``scenario.loop_period_s``), at which a device re-sends the held command; the real-time emulator steps the same
+plant every 4 ms (``fesrl.emulator.command``), within one such span."""
 
 
 @dataclass(frozen=True)
@@ -109,6 +117,7 @@ class FesMujocoPlant:
         self._mean_activation = np.zeros(n_stim)
         self._zeros, self._ones = np.zeros(model.nu), np.ones(model.nu)
         self._timestep_s = float(model.opt.timestep)
+        self._span_cache: dict[tuple[int, float], tuple[tuple[int, ...], np.ndarray]] = {}
         self._fatigue_scale = self._fraction if physiology.fatigue_drive == "muscle" else np.ones(n_stim)
         self.time_s = 0.0
 
@@ -143,15 +152,41 @@ class FesMujocoPlant:
         recruited = recruit_channels(stimulation, self._threshold, self._saturation, self._smooth)
         target = recruited[self._channel_of_muscle]
         tau = self.physiology.activation_time_constant_s
-        self._mean_activation, self._activation = advance_activation(self._activation, target, dt_s, tau)
+        n_steps = max(1, round(dt_s / self._timestep_s))
+        start = self._activation
+        self._mean_activation, self._activation = advance_activation(start, target, n_steps * self._timestep_s, tau)
         fitness = self.fatigue.fitness
         new_fitness = self.fatigue.step(self._fatigue_scale * self._mean_activation, dt_s)
         # Unstimulated muscles keep ctrl = 0 (zeroed at reset): only the stimulated ones are written.
-        self.data.ctrl[self._stimulated_ids] = self._fraction * fitness * self._mean_activation
-        n_steps = max(1, round(dt_s / self._timestep_s))
-        mujoco.mj_step(self.model, self.data, nstep=n_steps)
+        force_scale = self._fraction * fitness
+        spans, mean_weights = self._spans(n_steps, tau)
+        if len(spans) == 1:
+            self.data.ctrl[self._stimulated_ids] = force_scale * self._mean_activation
+            mujoco.mj_step(self.model, self.data, nstep=n_steps)
+        else:  # the exact mean activation of each span, all at once: target + (start - target) * weight
+            controls = force_scale * (target + np.multiply.outer(mean_weights, start - target))
+            for steps, control in zip(spans, controls, strict=True):
+                self.data.ctrl[self._stimulated_ids] = control
+                mujoco.mj_step(self.model, self.data, nstep=steps)
         self.time_s += n_steps * self._timestep_s
         return self._measurement(new_fitness)
+
+    def _spans(self, n_steps: int, tau_s: float) -> tuple[tuple[int, ...], np.ndarray]:
+        """``n_steps`` physics steps as spans of at most ``ACTIVATION_STEP_S`` each (as equal as whole steps allow),
+        and each span's weight ``w`` of the mean activation ``target + (start - target) * w`` under a target held
+        from the period's start (``fesrl.physiology.activation``); cached per period length and ``T_a``."""
+        cached = self._span_cache.get((n_steps, tau_s))
+        if cached is None:
+            count = max(1, math.ceil(n_steps * self._timestep_s / ACTIVATION_STEP_S - 1e-9))
+            base, extra = divmod(n_steps, count)
+            spans = tuple(base + (1 if k < extra else 0) for k in range(count))
+            weights, remaining = [], 1.0  # remaining: the start's offset left at the span's start
+            for steps in spans:
+                span_s = steps * self._timestep_s
+                weights.append(remaining * tau_s / span_s * (1.0 - math.exp(-span_s / tau_s)))
+                remaining *= math.exp(-span_s / tau_s)
+            cached = self._span_cache[(n_steps, tau_s)] = (spans, np.array(weights))
+        return cached
 
     def close(self) -> None:
         return None
