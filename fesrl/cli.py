@@ -355,15 +355,15 @@ def recover(args: list[str]) -> None:
 def emulate(args: list[str]) -> None:
     """``fesrl emulate``: compose the ``stimulator`` group with the overrides, then serve until SIGINT/SIGTERM.
 
-    A preset person (``stimulator.emulator.person``) inverts the client's current mapping of the emulated channel:
-    ``stimulator.current_min_ma``, ``current_max_ma`` and ``pulse_width_us`` of its entry in ``stimulator.channels``.
+    The person (``stimulator.emulator.person``, a person preset) answers the pulses it receives (mA, us) on its own
+    reference channel (``person.stimulus``), so the client's current range (``stimulator.current_min_ma``, ...) is
+    not read here.
     """
     import signal
 
     from hydra import compose, initialize_config_module
 
-    from fesrl.emulator.command import DEFAULT_CURRENT_RANGE, PROTOCOLS, PersonConfig, serve
-    from fesrl.stim.current import CurrentRange
+    from fesrl.emulator.command import PROTOCOLS, PersonConfig, serve
 
     overrides, flags = split_arguments(args)
     if any(flag in ("-h", "--help") for flag in flags):
@@ -386,25 +386,12 @@ def emulate(args: list[str]) -> None:
         person = PersonConfig(**settings)
     except (TypeError, ValueError) as error:
         fail(f"stimulator.emulator: {error}")
-    stim, current_range = cfg.stimulator, DEFAULT_CURRENT_RANGE
-    if person.person is not None:
-        channels = list(stim.channels)
-        if person.channel not in channels:
-            fail(f"stimulator.emulator.channel={person.channel} is not one of stimulator.channels {channels}")
-        i = channels.index(person.channel)
-        try:
-            current_range = CurrentRange(float(stim.current_min_ma[i]), float(stim.current_max_ma[i]),
-                                             stim.pulse_width_us[i])  # fmt: skip
-            if not current_range.pulse_width_us > 0:
-                raise ValueError(f"pulse_width_us must be > 0, got {current_range.pulse_width_us}")
-        except (IndexError, TypeError, ValueError) as error:
-            fail(f"stimulator: channel {person.channel}'s current range: {error}")
 
     def terminate(signum: int, frame: object) -> None:
         raise KeyboardInterrupt  # serve() closes the ptys and says so
 
     signal.signal(signal.SIGTERM, terminate)
-    serve(str(cfg.stimulator.name), person, None if duration_s is None else float(duration_s), current_range)
+    serve(str(cfg.stimulator.name), person, None if duration_s is None else float(duration_s))
 
 
 def split_arguments(args: list[str]) -> tuple[list[str], list[str]]:

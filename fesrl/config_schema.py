@@ -238,6 +238,8 @@ class FinetuneConfig:
 class RealScenarioConfig(ScenarioConfig):
     """``scenario=real``: a person through a stimulator and two IMUs (``fesrl.real_session``)."""
 
+    model: str = choice("vertical", "vertical")
+    """The simulated scenario that models the person (task, test trajectories, PID gains, pre-training)."""
     loop_period_s: float = positive(high=1.0)
     sensor: SensorConfig = field(default_factory=SensorConfig)
     staircase: StaircaseConfig = field(default_factory=StaircaseConfig)
@@ -349,6 +351,24 @@ class StimulatorConfig:
     """Largest intensity change per s, or null."""
     off_below: float = number(0.02, low=0.0, high=0.5)
     """An intensity under this is off (0 mA), in [0, 0.5]: ``fesrl.stim.limits.OFF_BELOW``."""
+    modulation: str = choice("current", "current", "pulse_width", "charge")
+    """What the intensity modulates: the current, the pulse width at a fixed current, or both
+    (``fesrl.stim.pulses``)."""
+
+
+@dataclass
+class SimStimulatorConfig(StimulatorConfig):
+    """``stimulator=sim``: the device model between the gate and the simulated person (``fesrl.envs.stimulation``)."""
+
+    device: str | None = choice(None, None, "ideal", "rehastim1", "rehastim2")
+    """The device model: null for the scenario's (``ideal`` in the simulated scenarios, the hardware default
+    ``rehastim1`` in a simulated session, ``scenario=real``)."""
+    current_min_ma: float | None = number(None, low=0.0)
+    """Every channel's current at the smallest intensity (mA); null: the person's reference (``person.stimulus``)."""
+    current_max_ma: float | None = positive(None)
+    """Every channel's current at intensity 1 (mA); null: the person's reference."""
+    pulse_width_us: int | None = positive(None, high=500)
+    """Every channel's pulse width (us); null: the person's reference."""
 
 
 @dataclass
@@ -356,12 +376,9 @@ class EmulatorConfig:
     """``stimulator.emulator``: the person ``fesrl emulate`` serves (checked by
     ``fesrl.emulator.command.PersonConfig``)."""
 
-    person: str | None = MISSING
+    person: str = MISSING
+    """A person preset (``nominal``, ``population``)."""
     person_seed: int = MISSING
-    strength: float = MISSING
-    threshold_ma: float = MISSING
-    saturation_ma: float = MISSING
-    fatigue_rate: float = MISSING
     channel: int = MISSING
     duration_s: float | None = MISSING
 
@@ -407,7 +424,7 @@ SCHEMAS: dict[tuple[str | None, str], type] = {
     ("schema/scenario", "real"): RealScenarioConfig,
     ("schema/controller", "pid"): PidControllerConfig,
     ("schema/controller", "sac"): SacControllerConfig,
-    ("schema/stimulator", "sim"): StimulatorConfig,
+    ("schema/stimulator", "sim"): SimStimulatorConfig,
     ("schema/stimulator", "rehastim"): RehaStimConfig,
     ("schema/task", "base"): TaskConfig,
 }

@@ -40,7 +40,7 @@ from fesrl.envs.identification import ArmFit, identify_arm
 from fesrl.envs.scenarios import make_env, scenario_defaults
 from fesrl.envs.tasks import arm_task
 from fesrl.logging.run_record import RunRecord, TrainingLog, read_record, write_json_atomic, write_record
-from fesrl.runner.build import env_kwargs, envs_across_persons, load_sac, new_sac
+from fesrl.runner.build import drives_device, env_kwargs, envs_across_persons, load_sac, model_scenario, new_sac
 from fesrl.runner.controllers import controller_kind
 from fesrl.runner.episodes import logged_episode, run_metadata
 from fesrl.runner.evaluation import evaluate, results_table
@@ -48,7 +48,7 @@ from fesrl.runner.hardware_config import staircase_schedule, stimulation_limits
 from fesrl.runner.training import train_loop
 from fesrl.runner.tune_run import tune
 from fesrl.session.subject import active_record
-from fesrl.session_devices import MODEL_PERSON, MODEL_SCENARIO, SimulatedPerson, session_plant, timing_of
+from fesrl.session_devices import MODEL_PERSON, SimulatedPerson, session_plant, timing_of
 from fesrl.session_progress import SessionProgress, read_progress, record_progress
 
 
@@ -56,18 +56,53 @@ def real_env(cfg: DictConfig, plant: Any, episode_s: float | None = None) -> Fes
     """The vertical task on the person, with the config's safety-gate limits (and, for a simulated person, its
     sensing imperfections: ``person.sensing``)."""
     env_cfg = cfg.scenario.env
-    defaults = scenario_defaults(MODEL_SCENARIO)
-    sensing = plant.person.sensing if isinstance(plant, SimulatedPerson) else None
+    model = model_scenario(cfg)
+    defaults = scenario_defaults(model)
+    simulated = isinstance(plant, SimulatedPerson)
+    sensing = plant.person.sensing if simulated else None
     return FesEnv(
         plant,
-        arm_task(MODEL_SCENARIO, float(env_cfg.error_scale), float(env_cfg.stimulation_change_weight)),
+        arm_task(model, float(env_cfg.error_scale), float(env_cfg.stimulation_change_weight)),
         defaults.training_targets,
         control_period_s=float(env_cfg.control_period_s),
         episode_s=float(env_cfg.episode_s if episode_s is None else episode_s),
         limits=gate_limits(cfg, plant),  # the driver's own limits: enforced once, on what the device is sent
         observation_bounds=defaults.observation_bounds,
         sensing=sensing,
+        stimulator=plant.device_model if simulated else None,  # on hardware the driver runs the same device model
     )
+
+
+def session_device(plant: Any) -> dict[str, Any]:
+    """``make_env`` keyword arguments of the session's device model: the device, the modulation and the channel's
+    range, the one the driver was opened on (the measured thresholds), or a simulated volunteer's; the model of
+    the person (pre-training, PID tuning, identification) stimulates through the same."""
+    from fesrl.stim.current import DEVICES
+
+    driver = getattr(plant, "stimulator", None)
+    if driver is None:
+        model = plant.device_model
+        device, modulation, ranges = model.name, model.modulation, model.current_ranges
+    else:
+        device = next(name for name, limits in DEVICES.items() if limits is driver.device)
+        modulation, ranges = driver.modulation, driver.current_ranges
+    first = ranges[0]  # the real scenario has one channel
+    return {"device": device, "modulation": modulation,
+            "current_range": (first.current_min_ma, first.current_max_ma, first.pulse_width_us)}  # fmt: skip
+
+
+def model_stimulator(cfg: DictConfig, plant: Any) -> Any:
+    """The session's device model in front of the model of the person (``MODEL_PERSON``'s reference channel): what
+    identification replays the staircase through."""
+    from fesrl.envs.stimulation import SimulatedStimulator
+    from fesrl.plants.person import resolve_person
+    from fesrl.stim.current import CurrentRange
+
+    device = session_device(plant)
+    lo, hi, width = device["current_range"]
+    reference = resolve_person(MODEL_PERSON).stimulus
+    return SimulatedStimulator(device["device"], device["modulation"], [CurrentRange(lo, hi, width)], reference,
+                               float(cfg.stimulator.off_below))  # fmt: skip
 
 
 def gate_limits(cfg: DictConfig, plant: Any) -> Any:
@@ -77,21 +112,22 @@ def gate_limits(cfg: DictConfig, plant: Any) -> Any:
     return stimulation_limits(cfg) if limits is None else limits
 
 
-def model_env_kwargs(cfg: DictConfig, fit: ArmFit | None = None) -> dict[str, Any]:
+def model_env_kwargs(cfg: DictConfig, fit: ArmFit | None = None, plant: Any = None) -> dict[str, Any]:
     """``make_env`` keyword arguments of the simulated model of the person (``MODEL_PERSON``; the fitted one when
-    given)."""
-    return {**env_kwargs(model_config(cfg)), **(fit.env_overrides() if fit is not None else {})}
+    given), stimulated through the session's device model (``session_device``) when ``plant`` is given."""
+    device = session_device(plant) if plant is not None else {}
+    return {**env_kwargs(model_config(cfg)), **(fit.env_overrides() if fit is not None else {}), **device}
 
 
 # --- the stages' go-ahead ---------------------------------------------------------------------------------------
 def stage_current_ma(plant: Any, intensity: float) -> tuple[float, ...]:
     """The current per channel (mA) the session's driver delivers at ``intensity`` (at most the gate's ceiling)."""
-    from fesrl.stim.current import intensity_to_current_ma
+    from fesrl.stim.pulses import stimulus_pulses
 
     stimulator = plant.stimulator
     ranges = stimulator.current_ranges
-    currents = intensity_to_current_ma(np.full(len(ranges), intensity), ranges, stimulator.device)
-    return tuple(float(c) for c in currents)
+    pulses = stimulus_pulses(np.full(len(ranges), intensity), ranges, stimulator.device, stimulator.modulation)
+    return tuple(float(c) for c in pulses.current_ma)
 
 
 def plan_stages(cfg: DictConfig, plant: Any, stages: list[tuple[str, float, float]]) -> None:
@@ -113,7 +149,7 @@ def evaluation_stages(cfg: DictConfig) -> list[tuple[str, float, float]]:
 
     stages = []
     for name, trajectory in evaluation_trajectories(cfg).items():
-        points = test_trajectory(MODEL_SCENARIO, trajectory) if isinstance(trajectory, str) else trajectory
+        points = test_trajectory(model_scenario(cfg), trajectory) if isinstance(trajectory, str) else trajectory
         stages.append((f"test {name}", 1.0, float(duration_s(points))))
     return stages
 
@@ -148,6 +184,7 @@ def record_staircase_and_identify(
     fit = identify_arm(
         recorded.applied, recorded.measured["elbow_angle_deg"], env.dt, seed=int(cfg.seed),
         max_evaluations=int(cfg.scenario.identification.max_evaluations),
+        stimulator=model_stimulator(cfg, env.plant),
     )  # fmt: skip
     write_json_atomic(run_dir / "identification.json", {**fit.as_dict(), "wall_s": time.perf_counter() - started})
     record_progress(run_dir, identification=True)
@@ -158,25 +195,24 @@ def record_staircase_and_identify(
 
 
 def model_config(cfg: DictConfig) -> DictConfig:
-    """``cfg`` as the simulated model of the person: ``scenario.name`` is the model's (PID gains, tuning) and
-    ``person`` the prior model: on hardware the config's ``person``, in a simulated session ``MODEL_PERSON`` (its
+    """``cfg`` as the simulated model of the person (``scenario.model``: PID gains, tuning, pre-training), whose
+    ``person`` is the prior model: on hardware the config's ``person``, in a simulated session ``MODEL_PERSON`` (its
     ``person`` is the volunteer)."""
     from fesrl.plants.person import preset_values
 
     model = cfg.copy()
-    OmegaConf.update(model, "scenario.name", MODEL_SCENARIO)
-    if cfg.stimulator.name == "sim":  # `person` is the simulated volunteer; on hardware it is the model itself
+    if not drives_device(cfg):  # `person` is the simulated volunteer; on hardware it is the model itself
         OmegaConf.update(model, "person", preset_values(MODEL_PERSON), merge=False)
     return model
 
 
-def prepare_pid(cfg: DictConfig, fit: ArmFit, run_dir: Path, progress: SessionProgress) -> RunRecord:
+def prepare_pid(cfg: DictConfig, fit: ArmFit, run_dir: Path, progress: SessionProgress, plant: Any) -> RunRecord:
     """Tune the PID by CMA-ES on the fitted model (``pid_gains.yaml``); a resumed session that had tuned it keeps
     those gains."""
     if progress.prepared:
         print(f"PID gains: reused from {run_dir / 'pid_gains.yaml'}")
         return read_record(run_dir)
-    record = tune(model_config(cfg), run_dir, env_overrides=fit.env_overrides())
+    record = tune(model_config(cfg), run_dir, env_overrides={**fit.env_overrides(), **session_device(plant)})
     record_progress(run_dir, prepared=True)
     return record
 
@@ -187,8 +223,8 @@ def pretrain_and_finetune(cfg: DictConfig, fit: ArmFit, env: FesEnv, run_dir: Pa
     import torch
 
     torch.set_num_threads(1)
-    model = make_env(MODEL_SCENARIO, **model_env_kwargs(cfg, fit))
-    across = envs_across_persons(cfg, model_env_kwargs(cfg, fit), MODEL_SCENARIO)  # drawn persons, fitted values
+    model = make_env(model_scenario(cfg), **model_env_kwargs(cfg, fit, env.plant))
+    across = envs_across_persons(cfg, model_env_kwargs(cfg, fit, env.plant), model_scenario(cfg))  # drawn persons
     pretrain_episodes = int(cfg.controller.train.episodes)
     history: dict[str, list[dict[str, float]]] = {"pretrain": [], "finetune": []}
     checkpoint = run_dir / "checkpoints" / "latest.pt"
@@ -242,7 +278,7 @@ def train_on(cfg: DictConfig, plant: Any, run_dir: Path, progress: SessionProgre
     if controller_kind(cfg).learns:
         metrics = pretrain_and_finetune(cfg, fit, env, run_dir)
     else:
-        metrics = prepare_pid(cfg, fit, run_dir, progress)
+        metrics = prepare_pid(cfg, fit, run_dir, progress, plant)
     plant.stop()
     return replace(metrics, scenario="real", identification=fit.as_dict(), timing=timing_of(plant),
                    session=active_record())  # fmt: skip
@@ -260,7 +296,7 @@ def command_train_real(cfg: DictConfig, run_dir: Path) -> RunRecord:
 def real_controller(cfg: DictConfig, env: FesEnv, run_dir: Path | None = None) -> Controller:
     """The controller to evaluate: the run's own (``run_dir`` after training) or the config's."""
     kind = controller_kind(cfg)
-    return kind.build(model_config(cfg), env) if run_dir is None else kind.trained(run_dir, env, MODEL_SCENARIO)
+    return kind.build(model_config(cfg), env) if run_dir is None else kind.trained(run_dir, env, model_scenario(cfg))
 
 
 def eval_on(cfg: DictConfig, plant: Any, run_dir: Path, trained_in: Path | None = None) -> RunRecord:

@@ -17,10 +17,10 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
-from fesrl.envs.scenarios import REAL_MODEL_SCENARIO
 from fesrl.logging.run_record import write_json_atomic
 from fesrl.plants.arm import ArmPlant
 from fesrl.plants.hardware import AngleSample, HardwareError, HardwarePlant, UnconfirmedStop, first_line
+from fesrl.runner.build import drives_device, model_scenario
 from fesrl.runner.hardware_config import stimulator_settings
 from fesrl.session.console import OperatorConsole
 from fesrl.session.imu_check import calibration_problem
@@ -30,8 +30,6 @@ from fesrl.session.threshold_stage import device_record, session_thresholds, sim
 from fesrl.session_progress import SessionProgress, record_progress, record_session
 from fesrl.termination import EXIT_TERMINATED, terminate
 
-MODEL_SCENARIO = REAL_MODEL_SCENARIO
-"""The simulated scenario a person's arm is identified as (pre-training, PID gains, test trajectories)."""
 MODEL_PERSON = "nominal"
 """The prior model of a simulated session's volunteer (``stimulator=sim``, where ``person`` is the volunteer):
 identification fits its strength and threshold (``fesrl.envs.identification`` varies the nominal person's), and the
@@ -222,7 +220,13 @@ def subject_recording(cfg: DictConfig, run_dir: Path) -> Iterator[None]:
 
 class SimulatedPerson(ArmPlant):
     """The volunteer of a simulated session (``stimulator=sim``): the vertical arm of the config's ``person``, at
-    full simulation speed; nothing to stop between episodes and no real-time loop to time."""
+    full simulation speed, behind ``device_model`` (``fesrl.envs.stimulation.SimulatedStimulator``: by default the
+    hardware default device, ``fesrl.runner.build.HARDWARE_DEFAULT_DEVICE``); nothing to stop between episodes and
+    no real-time loop to time."""
+
+    def __init__(self, scenario: str, person: Any, device_model: Any, **kwargs: Any) -> None:
+        super().__init__(scenario, person, **kwargs)
+        self.device_model = device_model
 
     def stop(self) -> None:
         """Stimulation off between episodes: nothing to do, the next step applies what it is given."""
@@ -250,7 +254,7 @@ def simulated_person_truth(person: Any) -> dict[str, Any]:
 def session_plant(cfg: DictConfig, run_dir: Path, progress: SessionProgress) -> Iterator[Any]:
     """The person of this session: the devices (``hardware_plant``) or, with ``stimulator=sim``, a
     ``SimulatedPerson`` of ``person`` (closed after)."""
-    if cfg.stimulator.name != "sim":
+    if drives_device(cfg):
         with hardware_plant(cfg, run_dir, progress) as plant:
             yield plant
         return
@@ -263,12 +267,30 @@ def session_plant(cfg: DictConfig, run_dir: Path, progress: SessionProgress) -> 
     write_json_atomic(run_dir / SIMULATED_PERSON_FILE, simulated_person_truth(person))
     record_session(run_dir, device=device_record(cfg),
                    thresholds=simulated_thresholds(person, float(cfg.stimulator.max_intensity)))  # fmt: skip
-    plant = SimulatedPerson(MODEL_SCENARIO, person, random_initial_fitness=1.0)
+    plant = SimulatedPerson(model_scenario(cfg), person, simulated_device_model(cfg, person),
+                            random_initial_fitness=1.0)  # fmt: skip
     try:
         with subject_recording(cfg, run_dir):
             yield plant
     finally:
         plant.close()
+
+
+def simulated_device_model(cfg: DictConfig, person: Any) -> Any:
+    """The device model between a simulated session's gate and its volunteer: ``stimulator.device`` (null: the
+    hardware default), ``stimulator.modulation`` and the channel's range (null entries: the person's reference)."""
+    from fesrl.envs.stimulation import SimulatedStimulator
+    from fesrl.runner.build import simulated_device
+    from fesrl.stim.current import CurrentRange
+
+    s, reference = cfg.stimulator, person.stimulus
+    current_range = CurrentRange(
+        float(reference.current_min_ma if s.current_min_ma is None else s.current_min_ma),
+        float(reference.current_max_ma if s.current_max_ma is None else s.current_max_ma),
+        int(reference.pulse_width_us if s.pulse_width_us is None else s.pulse_width_us),
+    )
+    return SimulatedStimulator(simulated_device(cfg), str(s.modulation), [current_range], reference,
+                               float(s.off_below))  # fmt: skip
 
 
 def timing_of(plant: Any) -> dict[str, Any] | None:

@@ -6,10 +6,12 @@ seconds): ``--repeats`` pairs of (``env.step`` with random actions for ``--sim-s
 the overhead is the median of the per-pair ratios, so a slow spell hits both halves of a pair alike. Pinned to one
 core.
 
-    python scripts/bench_sim.py [--sim-seconds 5] [--repeats 15] [--out bench_sim.json]
+    python scripts/bench_sim.py [--sim-seconds 5] [--repeats 15] [--devices ideal rehastim1] [--out bench_sim.json]
 
-Writes ``{"<scenario>": {"realtime_factor": x, "overhead_vs_mujoco": y, ...}}``.
-Targets (issue 2, one core): arm >= 500x real time, cycling >= 50x, overhead <= 1.3.
+Each scenario runs with each device model of ``--devices`` (``stimulator.device``; ``ideal``, the simulated
+scenarios' default, is the identity, the others add the device model's pulses and strength-duration mapping), all
+with the plant's 20 ms activation spans. Writes ``{"<scenario>/<device>": {"realtime_factor": x,
+"overhead_vs_mujoco": y, ...}}``. Targets (one core): arm >= 500x real time, cycling >= 50x, overhead <= 1.25.
 """
 
 from __future__ import annotations
@@ -30,7 +32,7 @@ import fesrl  # noqa: F401
 from fesrl.envs import ENV_IDS
 
 TARGET_REALTIME = {"vertical": 500.0, "horizontal": 500.0, "cycling": 50.0}
-TARGET_OVERHEAD = 1.3
+TARGET_OVERHEAD = 1.25
 
 
 def random_actions(env: gym.Env, n_steps: int, rng: np.random.Generator) -> np.ndarray:
@@ -70,8 +72,8 @@ def time_mujoco(env: gym.Env, controls: np.ndarray, steps_per_call: int) -> floa
     return time.perf_counter() - start
 
 
-def bench(scenario: str, sim_seconds: float, repeats: int) -> dict[str, float]:
-    env = gym.make(ENV_IDS[scenario], episode_s=max(90.0, sim_seconds + 1.0))
+def bench(scenario: str, sim_seconds: float, repeats: int, device: str = "ideal") -> dict[str, float]:
+    env = gym.make(ENV_IDS[scenario], episode_s=max(90.0, sim_seconds + 1.0), device=device)
     dt = env.unwrapped.dt
     model = env.unwrapped.plant.model
     n_steps = round(sim_seconds / dt)
@@ -98,15 +100,17 @@ def main() -> None:
     parser.add_argument("--sim-seconds", type=float, default=5.0)
     parser.add_argument("--repeats", type=int, default=15)
     parser.add_argument("--scenarios", nargs="+", default=list(ENV_IDS))
+    parser.add_argument("--devices", nargs="+", default=["ideal", "rehastim1"])
     parser.add_argument("--out", type=Path, default=Path("bench_sim.json"))
     args = parser.parse_args()
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
-    results = {scenario: bench(scenario, args.sim_seconds, args.repeats) for scenario in args.scenarios}
-    print(f"{'scenario':<12}{'realtime x':>12}{'target':>8}{'overhead':>10}{'target':>8}{'bare mj x':>11}")
+    results = {f"{scenario}/{device}": bench(scenario, args.sim_seconds, args.repeats, device)
+               for scenario in args.scenarios for device in args.devices}  # fmt: skip
+    print(f"{'scenario/device':<22}{'realtime x':>12}{'target':>8}{'overhead':>10}{'target':>8}{'bare mj x':>11}")
     for scenario, r in results.items():
         print(
-            f"{scenario:<12}{r['realtime_factor']:>12.0f}{r['target_realtime_factor']:>8.0f}"
+            f"{scenario:<22}{r['realtime_factor']:>12.0f}{r['target_realtime_factor']:>8.0f}"
             f"{r['overhead_vs_mujoco']:>10.2f}{TARGET_OVERHEAD:>8.1f}{r['mujoco_realtime_factor']:>11.0f}"
         )
     args.out.write_text(json.dumps(results, indent=2) + "\n")

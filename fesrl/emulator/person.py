@@ -1,5 +1,5 @@
 """A preset person behind ``fesrl emulate`` (``stimulator.emulator.person=...``): which ``Person`` it is, how the
-device's current becomes that person's normalised intensity, and its sensing imperfections on the protocol path.
+device's pulses become that person's stimulation, and its sensing imperfections on the protocol path.
 
 Pure (no threads, no ptys, time passed in); ``fesrl.emulator.command.EmulatedArm`` steps it at the emulator's rate.
 
@@ -7,13 +7,16 @@ Pure (no threads, no ptys, time passed in); ``fesrl.emulator.command.EmulatedArm
   the same file (``preset_values``, its ``defaults`` merged) and draws through the same code
   (``person_from_mapping``, ``fesrl.plants.population.draw_person_values``), so person K of the population is the
   same ``Person`` here as in ``scenario=real stimulator=sim person=population person.seed=K``.
-- Current to intensity: the client maps intensity ``u`` in (0, 1] linearly onto ``current_min_ma..current_max_ma``
-  at a fixed pulse width (``fesrl.stim.current.intensity_to_current_ma``); ``intensity_from_output`` inverts it,
-  so the arm is ``ArmPlant("vertical", person)`` fed ``u``, with the person's own recruitment curve over ``u``.
+- Pulses to stimulation: what the channel delivers (mA, us) is the intensity of the person's recruitment curves
+  with the same strength on the person's own reference channel (``pulse_intensity``:
+  ``fesrl.physiology.strength_duration.equivalent_intensity`` with ``person.stimulus``), the mapping the simulated
+  session's device path uses (``fesrl.envs.stimulation.SimulatedStimulator``). The client's configured current
+  range plays no part: a person answers the current and pulse width it receives, whatever the client meant by them.
 - Imperfections (``person.sensing``), all on the emulator's simulation clock (steps of ``step_s``, not wall time):
-  the stimulation ``u`` is held ``delay_s`` (rounded to simulation steps) before it acts, then scaled
-  by ``fesrl.plants.sensing.efficacy_gain`` of the time since the first stimulation-on (the simulated session uses
-  the time into each episode; a session's electrodes drift across episodes); white noise and a random-walk bias
+  the stimulation is held ``delay_s`` (rounded to simulation steps) before it acts, then scaled by
+  ``fesrl.plants.sensing.efficacy_gain`` of the time since the first stimulation-on (the simulated session uses
+  the time into each episode; a session's electrodes drift across episodes), within [0, 1] (below the reference's
+  intensity 0 recruits nothing, so it is 0); white noise and a random-walk bias
   (``fesrl.plants.sensing.Sensing.sense``) go on the served elbow angle at every simulation step, so every IMU read
   (100 Hz, ``scenario.sensor.rate_hz``, slower than the 250 Hz simulation) sees fresh noise of the person's RMS.
 """
@@ -25,9 +28,9 @@ from collections import deque
 import numpy as np
 
 from fesrl.emulator.stimulator import ChannelOutput
+from fesrl.physiology.strength_duration import StimulusReference, equivalent_intensity
 from fesrl.plants.person import Person, person_from_mapping, preset_values
 from fesrl.plants.sensing import Sensing, SensingSettings, efficacy_gain
-from fesrl.stim.current import CurrentRange
 
 
 def check_person_seed(seed: object) -> int:
@@ -41,33 +44,28 @@ def served_person(name: str, seed: int) -> Person:
     """The ``Person`` of preset ``name`` (``fesrl/configs/person/<name>.yaml``); a preset with a ``population``
     block is its person ``seed``, as ``person=<name> person.seed=<seed>`` gives. Raises ``ValueError``."""
     if not isinstance(name, str):
-        raise ValueError(f"person={name!r} must be a person preset name (nominal, population) or null")
+        raise ValueError(f"person={name!r} must be a person preset name (nominal, population)")
     values = preset_values(name)
     if "population" in values or "seed" in values:
         values = {**values, "seed": check_person_seed(seed)}
     return person_from_mapping(values)
 
 
-def intensity_from_output(output: ChannelOutput, current_range: CurrentRange) -> float:
-    """The normalised intensity ``u`` in [0, 1] the client sent, from what the channel delivers (pure).
+def pulse_intensity(output: ChannelOutput, reference: StimulusReference) -> float:
+    """The intensity of the person's recruitment curves that a channel's output stands for (pure).
 
-    The client sends ``current_min_ma + u * (current_max_ma - current_min_ma)`` mA (rounded down to the device's
-    step) at ``current_range.pulse_width_us``. A pulse of another width counts by its charge: ``current_ma *
-    pulse_width_us / current_range.pulse_width_us`` mA at the range's width (as
-    ``fesrl.emulator.command.recruitment_drive`` does at its reference width). Inactive output: 0. Frequency is
-    ignored (fused tetanus, 30-50 Hz).
+    ``equivalent_intensity(current_ma, pulse_width_us, reference)``: at the reference's pulse width the linear map
+    ``(current_ma - current_min_ma) / (current_max_ma - current_min_ma)``; at another width the current with the
+    same strength there (``I * PW / (PW + chronaxie)``). Inactive output is 0 mA: negative, below the reference's
+    intensity 0, which recruits nothing. Not clipped (``ServedImperfections.deliver`` clips). Frequency is ignored
+    (fused tetanus, 30-50 Hz).
 
     Args:
         output: the channel's output (current in mA, pulse width in us).
-        current_range: the client's current range of this channel (mA, mA, us; ``pulse_width_us`` > 0).
+        reference: the person's reference channel and chronaxie (``person.stimulus``).
     """
-    if not output.active:
-        return 0.0
-    current_ma = output.current_ma * output.pulse_width_us / current_range.pulse_width_us
-    span_ma = current_range.current_max_ma - current_range.current_min_ma
-    if span_ma <= 0.0:  # a one-current range: every non-zero intensity is that current
-        return 1.0 if current_ma >= current_range.current_min_ma else 0.0
-    return float(np.clip((current_ma - current_range.current_min_ma) / span_ma, 0.0, 1.0))
+    current_ma = output.current_ma if output.active else 0.0
+    return float(equivalent_intensity(current_ma, output.pulse_width_us, reference))
 
 
 def delay_samples(delay_s: float, step_s: float) -> int:
@@ -93,12 +91,13 @@ class ServedImperfections:
 
     def deliver(self, intensity: float, stimulated_s: float | None) -> float:
         """What reaches the muscles this step: ``intensity`` of ``delay_s`` ago, times the efficacy after
-        ``stimulated_s`` s since the first stimulation-on (``None``: none yet, gain 1), within [0, 1]."""
+        ``stimulated_s`` s since the first stimulation-on (``None``: none yet, gain 1), within [0, 1] (a negative
+        intensity, below the reference's 0, is 0: it recruits nothing, as the recruitment curve makes of it)."""
         self._queue.append(float(intensity))
         delayed = self._queue.popleft()
-        if not self.settings.gain_drift_per_min or stimulated_s is None:
-            return delayed
-        return float(np.clip(delayed * efficacy_gain(stimulated_s, self.settings.gain_drift_per_min), 0.0, 1.0))
+        if self.settings.gain_drift_per_min and stimulated_s is not None:
+            delayed *= efficacy_gain(stimulated_s, self.settings.gain_drift_per_min)
+        return float(min(max(delayed, 0.0), 1.0))
 
     def sense(self, angle_deg: float) -> float:
         """The elbow angle the IMUs serve, in deg: ``angle_deg`` plus this step's noise and bias."""

@@ -1,8 +1,9 @@
 """The gymnasium environment joining one plant and one task: the interface every controller drives.
 
-Each step: the requested stimulation passes the safety gate (``fesrl.stim.limits``), the plant holds it for one
-control period, and the task turns the measurement into the observation ``[measured..., target]`` (float32,
-physical units) and the reward. The reward of a step compares the measurement *after* the step with the target the
+Each step: the requested stimulation passes the safety gate (``fesrl.stim.limits``), the device model turns it into
+the pulses a stimulator delivers and the intensity of the person's curves they equal (``fesrl.envs.stimulation``;
+on hardware the driver runs the same device model), the plant holds it for one control period, and the task turns
+the measurement into the observation ``[measured..., target]`` (float32, physical units) and the reward. The reward of a step compares the measurement *after* the step with the target the
 controller was given *before* it (in the observation it acted on), so a hindsight copy with
 ``target[t] := measured[t+1]`` has zero tracking error.
 """
@@ -15,6 +16,7 @@ from typing import Any, ClassVar
 import gymnasium as gym
 import numpy as np
 
+from fesrl.envs.stimulation import SimulatedStimulator
 from fesrl.envs.tasks import TaskSpec, reward_terms
 from fesrl.envs.trajectories import (
     RandomTrajectoryConfig,
@@ -65,6 +67,8 @@ class FesEnv(gym.Env):
         observation_bounds: ``(low, high)`` of the observation space (wider than the normalisation ranges).
         sensing: the person's sensing and actuation imperfections (``fesrl.plants.sensing``); None or all zero:
             none, the plant's measurement is the observation.
+        stimulator: the device model between the gate and a simulated plant (``fesrl.envs.stimulation``); None:
+            the plant gets the gate's intensity (a hardware plant, whose driver runs the same device model).
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
@@ -79,6 +83,7 @@ class FesEnv(gym.Env):
         limits: StimulationLimits | None = None,
         observation_bounds: tuple[tuple[float, ...], tuple[float, ...]] | None = None,
         sensing: SensingSettings | None = None,
+        stimulator: SimulatedStimulator | None = None,
     ) -> None:
         timestep_s = getattr(plant, "timestep_s", None)  # a MuJoCo plant's physics step; None on hardware
         check_control_period(control_period_s, timestep_s)
@@ -93,6 +98,7 @@ class FesEnv(gym.Env):
         self.channel_names = tuple(plant.channel_names)
         self.muscle_names = tuple(plant.muscle_names)
         self.gate = SafetyGate(len(self.channel_names), limits)
+        self.stimulator = stimulator
         n_ch = len(self.channel_names)
         self.action_space = gym.spaces.Box(0.0, 1.0, shape=(n_ch,), dtype=np.float32)
         low, high = observation_bounds or (task.obs_low, task.obs_high)
@@ -151,12 +157,17 @@ class FesEnv(gym.Env):
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         requested = numeric_request(action, len(self.channel_names))  # parsed once: for the gate and for the log
         applied = self.gate.apply(requested, self.dt)  # None (not numeric) gives zero stimulation
+        drive, pulses = applied, None
+        if self.stimulator is not None:  # the device model: pulses (mA, us), as the person's curves' intensity
+            drive, pulses = self.stimulator.deliver(applied)
         if self._sensing is None:
-            measurement = self.plant.apply(applied, self.dt)
+            measurement = self.plant.apply(drive, self.dt)
         else:  # the person's imperfections: a delay and an efficacy drift in, a noisy biased angle out
-            for delivered, seconds in self._sensing.deliver(applied, self.time_s):
+            for delivered, seconds in self._sensing.deliver(drive, self.time_s):
                 measurement = self.plant.apply(delivered, seconds)
             measurement = self._sensed(measurement)
+        if pulses is not None:
+            measurement.current_ma, measurement.pulse_width_us = pulses.current_ma, pulses.pulse_width_us
         if measurement.applied is not None:  # hardware: what the device delivered, after the driver's limits
             applied = np.asarray(measurement.applied, dtype=np.float64)
         self._step_index += 1
@@ -212,7 +223,7 @@ class FesEnv(gym.Env):
             "fitness": measurement.fitness,
             "muscle_force_n": measurement.muscle_force_n,
             "reward_terms": {k: float(v) for k, v in terms.items() if k != "total"} if terms else {},
-            "current_ma": measurement.current_ma,  # hardware: the current each channel delivered (mA)
-            "pulse_width_us": measurement.pulse_width_us,  # hardware: the pulse width each channel delivered (us)
+            "current_ma": measurement.current_ma,  # the current each channel delivered (mA; None: ideal device)
+            "pulse_width_us": measurement.pulse_width_us,  # the pulse width each channel delivered (us)
             "sensor_raw": measurement.sensor_raw,  # hardware: the raw readings behind the measurement
         }

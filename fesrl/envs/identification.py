@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
+from typing import Any
 
 import numpy as np
 
@@ -88,11 +89,14 @@ class ArmFit:
         return {"recruitable_fraction": self.recruitable_fraction, "recruitment_threshold": self.recruitment_threshold}
 
 
-def simulate_arm(intensity: np.ndarray, dt_s: float, recruitable_fraction: float, threshold: float) -> np.ndarray:
+def simulate_arm(
+    intensity: np.ndarray, dt_s: float, recruitable_fraction: float, threshold: float, stimulator: Any = None
+) -> np.ndarray:
     """Elbow angle (deg) after each step of the vertical arm model driven by ``intensity`` ``(T, 1)`` or ``(T,)``.
 
     The arm is the nominal person's (``fesrl.plants.person``) with these two values; it starts rested, at its
-    unstimulated rest angle.
+    unstimulated rest angle. ``stimulator``: the session's device model (``fesrl.envs.stimulation``) the
+    intensities went through (``None``: the plant gets them as they are).
     """
     from fesrl.envs.scenarios import with_overrides
     from fesrl.plants.arm import ArmPlant
@@ -103,14 +107,21 @@ def simulate_arm(intensity: np.ndarray, dt_s: float, recruitable_fraction: float
     plant = ArmPlant("vertical", person)
     plant.reset(np.random.default_rng(0), randomize=False)
     u = np.asarray(intensity, dtype=np.float64).reshape(len(intensity), -1)
+    if stimulator is not None:
+        u = np.array([stimulator.deliver(row)[0] for row in u])
     return np.array([plant.apply(row, dt_s).values[0] for row in u])
 
 
 def replay_rmse(
-    intensity: np.ndarray, angle_deg: np.ndarray, dt_s: float, recruitable_fraction: float, threshold: float
+    intensity: np.ndarray,
+    angle_deg: np.ndarray,
+    dt_s: float,
+    recruitable_fraction: float,
+    threshold: float,
+    stimulator: Any = None,
 ) -> float:
     """RMSE (deg) of the model's replay of ``intensity`` against the recorded ``angle_deg`` ``(T,)``."""
-    simulated = simulate_arm(intensity, dt_s, recruitable_fraction, threshold)
+    simulated = simulate_arm(intensity, dt_s, recruitable_fraction, threshold, stimulator)
     error = simulated - np.asarray(angle_deg, dtype=np.float64)
     value = float(np.sqrt(np.mean(error**2)))
     return value if math.isfinite(value) else 1e3
@@ -132,6 +143,7 @@ def identify_arm(
     seed: int = 0,
     max_evaluations: int = 120,
     start: tuple[float, float] | None = None,
+    stimulator: Any = None,
 ) -> ArmFit:
     """Fit ``(recruitable_fraction, recruitment_threshold)`` to a staircase recording by CMA-ES.
 
@@ -142,6 +154,8 @@ def identify_arm(
         seed: CMA-ES seed (the same seed gives the same fit).
         max_evaluations: evaluation budget.
         start: starting ``(fraction, threshold)``; ``None``: the nominal person's.
+        stimulator: the session's device model in front of the model (``fesrl.envs.stimulation``): the replay
+            stimulates the model with the pulses the person got; ``None``: the intensities as they are.
     """
     import cma
 
@@ -156,7 +170,7 @@ def identify_arm(
     x0 = [math.log(start[0] / lo) / math.log(hi / lo), (start[1] - THRESHOLD_BOUNDS[0]) / np.ptp(THRESHOLD_BOUNDS)]
     options = {"bounds": [0.0, 1.0], "seed": seed + 1, "maxfevals": max_evaluations, "verbose": -9, "verb_log": 0}
     strategy = cma.CMAEvolutionStrategy(x0, 0.2, options)
-    initial = replay_rmse(intensity, angle_deg, dt_s, *start)
+    initial = replay_rmse(intensity, angle_deg, dt_s, *start, stimulator)
     best = (initial, start)
     evaluations = 1
     while not strategy.stop():
@@ -164,7 +178,7 @@ def identify_arm(
         values = []
         for x in candidates:
             params = _to_params(np.asarray(x))
-            value = replay_rmse(intensity, angle_deg, dt_s, *params)
+            value = replay_rmse(intensity, angle_deg, dt_s, *params, stimulator)
             values.append(value)
             if value < best[0]:
                 best = (value, params)

@@ -2,21 +2,20 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 from typing import Any
 
 from fesrl.envs.fes_env import FesEnv
+from fesrl.envs.stimulation import SimulatedStimulator
 from fesrl.envs.tasks import TaskSpec, arm_task, cycling_task
 from fesrl.envs.trajectories import RandomTrajectoryConfig
 from fesrl.packaged_config import scenario_control_period_s
 from fesrl.physiology.fatigue import FATIGUE_MODELS, RienerParams
 from fesrl.physiology.recruitment import Recruitment
 from fesrl.plants.person import LimbSettings, Person, resolve_person
+from fesrl.stim.current import CurrentRange
 from fesrl.stim.limits import OFF_BELOW, StimulationLimits
-
-REAL_MODEL_SCENARIO = "vertical"
-"""The simulated scenario that models a person in ``scenario=real`` (its task, plant, checkpoints and PID gains)."""
 
 KEEP = object()
 """Marks a ``with_overrides`` argument left out (``fatigue=None`` means no fatigue)."""
@@ -58,11 +57,6 @@ def scenario_defaults(scenario: str) -> ScenarioDefaults:
         training_targets=RandomTrajectoryConfig(low=25.0, high=50.0, hold_s=(5.0, 15.0), ramp_s=(1.0, 6.0)),
         observation_bounds=((0.0, -300.0, -20.0), (360.0, 300.0, 100.0)),
     )
-
-
-def simulated_scenario(scenario: str) -> str:
-    """The simulated scenario behind ``scenario``: itself, or ``REAL_MODEL_SCENARIO`` for ``real``."""
-    return REAL_MODEL_SCENARIO if scenario == "real" else scenario
 
 
 def physics_timestep_s(scenario: str) -> float:
@@ -147,6 +141,9 @@ def make_env(
     off_below: float = OFF_BELOW,
     error_scale: float = 2.0,
     stimulation_change_weight: float = 2.0,
+    device: str = "ideal",
+    modulation: str = "current",
+    current_range: Sequence[float] | None = None,
     **person_overrides: Any,
 ) -> FesEnv:
     """Build the simulated ``scenario`` env.
@@ -166,6 +163,11 @@ def make_env(
         error_scale: tracking error (deg or RPM) that costs one reward unit.
         stimulation_change_weight: weight of the reward cost on ``mean|a[t] - a[t-1]|``; 2.0 is ``fesrl run``'s
             default (``scenario.env.stimulation_change_weight``; a test keeps the two equal), 0 the paper's.
+        device: the device model between the gate and the person: ``ideal`` (any current and pulse width),
+            ``rehastim1`` or ``rehastim2`` (their current and pulse-width steps; ``fesrl.envs.stimulation``).
+        modulation: what the intensity modulates: ``current``, ``pulse_width`` or ``charge``.
+        current_range: ``(current_min_ma, current_max_ma, pulse_width_us)`` of every channel; ``None`` (or a
+            ``None`` entry): the person's reference channel's (``person.stimulus``).
         person_overrides: single person values on top of ``person`` (``with_overrides``: ``fatigue``,
             ``recruitable_fraction``, ``recruitment_threshold``, ``riener_t_fat_s``, ...).
     """
@@ -188,10 +190,19 @@ def make_env(
         max_slew_per_s=max_slew_per_s,
         off_below=off_below,
     )
+    reference = body.stimulus
+    lo, hi, width = current_range or (None, None, None)
+    own = CurrentRange(
+        float(reference.current_min_ma if lo is None else lo),
+        float(reference.current_max_ma if hi is None else hi),
+        int(reference.pulse_width_us if width is None else width),
+    )
+    ranges = [own] * len(plant.channel_names)
     return FesEnv(
         plant,
         task,
         defaults.training_targets,
+        stimulator=SimulatedStimulator(device, modulation, ranges, reference, off_below),
         control_period_s=defaults.control_period_s if control_period_s is None else control_period_s,
         episode_s=episode_s,
         limits=limits,

@@ -47,7 +47,7 @@ def role(evaluation: Evaluation) -> str | None:
     session (``scenario=real stimulator=sim``), or an SAC evaluation of another checkpoint than a session's
     pre-trained one."""
     config = evaluation.config
-    if _select(config, "scenario.name") != "real" or _select(config, "stimulator.name") != "sim":
+    if _select(config, "scenario.name") != "real" or _select(config, "stimulator.port") is not None:
         return None
     command, kind = _select(config, "command"), _select(config, "controller.kind")
     if kind == "pid":

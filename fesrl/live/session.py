@@ -27,7 +27,7 @@ def status_line_enabled(cfg: DictConfig) -> bool:
     wanted = cfg.live.status_line
     if wanted is not None:
         return bool(wanted)
-    return cfg.scenario.name == "real" and cfg.stimulator.name != "sim" and sys.stdout.isatty()
+    return cfg.scenario.name == "real" and "port" in cfg.stimulator and sys.stdout.isatty()
 
 
 @contextlib.contextmanager

@@ -21,6 +21,7 @@ import yaml
 
 from fesrl.physiology.fatigue import RienerParams, ThreeCompartmentParams
 from fesrl.physiology.recruitment import Recruitment
+from fesrl.physiology.strength_duration import StimulusReference
 from fesrl.plants.fes_mujoco import PhysiologyConfig
 from fesrl.plants.sensing import SensingSettings
 
@@ -136,6 +137,8 @@ class Person:
         legs: the legs (cycling).
         sensing: the arm session's sensing and actuation imperfections (IMU noise and drift, a delay, an efficacy
             drift; ``fesrl.plants.sensing``); all zero for the nominal person.
+        stimulus: the reference channel the recruitment curves are stated on, and the chronaxie: how a delivered
+            pulse (mA, us) becomes an intensity of those curves (``fesrl.physiology.strength_duration``).
     """
 
     name: str
@@ -144,6 +147,7 @@ class Person:
     arm: ArmSettings
     legs: LimbSettings
     sensing: SensingSettings = field(default_factory=SensingSettings)
+    stimulus: StimulusReference = field(default_factory=StimulusReference)
 
     def __post_init__(self) -> None:
         if not 0.0 < self.activation_time_constant_s <= 5.0:
@@ -230,12 +234,14 @@ def person_from_mapping(values: Mapping[str, Any]) -> Person:
         limb_values["recruitment"] = _build(Recruitment, curve, f"person.{name}.recruitment")
         return _build(kind, limb_values, f"person.{name}")
 
-    rest = {key: value for key, value in values.items() if key not in ("fatigue", "arm", "legs", "sensing")}
+    nested = ("fatigue", "arm", "legs", "sensing", "stimulus")
+    rest = {key: value for key, value in values.items() if key not in nested}
     sensing = _build(SensingSettings, values.get("sensing") or {}, "person.sensing")
+    stimulus = _build(StimulusReference, values.get("stimulus") or {}, "person.stimulus")
     return _build(
         Person,
         {**rest, "fatigue": fatigue_settings, "arm": limb("arm", ArmSettings), "legs": limb("legs", LimbSettings),
-         "sensing": sensing},
+         "sensing": sensing, "stimulus": stimulus},
         "person",
     )  # fmt: skip
 

@@ -12,7 +12,19 @@ from fesrl.config import ConfigError, require_file
 from fesrl.control.pid import PidConfig, PidController, PidFileError, PidGains
 from fesrl.control.pid_output import output_map_for
 from fesrl.envs.fes_env import FesEnv
-from fesrl.envs.scenarios import make_env, simulated_scenario
+from fesrl.envs.scenarios import make_env
+
+
+def model_scenario(cfg: DictConfig) -> str:
+    """The simulated scenario of ``cfg``'s task and controller: the scenario itself, or the model a scenario names
+    (``scenario=real``: ``scenario.model``, the vertical arm)."""
+    return str(cfg.scenario.get("model") or cfg.scenario.name)
+
+
+def drives_device(cfg: DictConfig) -> bool:
+    """Whether ``cfg``'s stimulator group is a device driver (a port to open: a RehaStim or its emulator), not a
+    simulated stimulator (``stimulator=sim``, which has a device model instead)."""
+    return "port" in cfg.stimulator
 
 
 def env_kwargs(cfg: DictConfig) -> dict[str, Any]:
@@ -23,13 +35,33 @@ def env_kwargs(cfg: DictConfig) -> dict[str, Any]:
     env["max_intensity"] = float(cfg.stimulator.max_intensity)
     env["max_slew_per_s"] = cfg.stimulator.max_slew_per_s
     env["off_below"] = float(cfg.stimulator.off_below)
+    env["modulation"] = str(cfg.stimulator.get("modulation", "current"))
+    if "device" in cfg.stimulator:  # stimulator=sim: the device model and the channels' range
+        env["device"] = simulated_device(cfg)
+        s = cfg.stimulator
+        if any(s.get(key) is not None for key in ("current_min_ma", "current_max_ma", "pulse_width_us")):
+            env["current_range"] = (s.current_min_ma, s.current_max_ma, s.pulse_width_us)
     return env
+
+
+HARDWARE_DEFAULT_DEVICE = "rehastim1"
+"""The device model of a simulated session (``scenario=real stimulator=sim``) unless ``stimulator.device`` names
+one: the hardware default, so that a simulated session is the hardware session without the hardware."""
+
+
+def simulated_device(cfg: DictConfig) -> str:
+    """``stimulator.device`` of ``stimulator=sim``; null: ``ideal`` in a simulated scenario, the hardware default
+    in a session (a scenario with a ``staircase``: ``scenario=real``)."""
+    device = cfg.stimulator.get("device")
+    if device is not None:
+        return str(device)
+    return HARDWARE_DEFAULT_DEVICE if "staircase" in cfg.scenario else "ideal"
 
 
 def build_env(cfg: DictConfig) -> FesEnv:
     """The scenario's env; bad physiology values become a ``ConfigError``."""
     try:
-        return make_env(cfg.scenario.name, **env_kwargs(cfg))
+        return make_env(model_scenario(cfg), **env_kwargs(cfg))
     except (ValueError, TypeError) as error:
         raise ConfigError(f"scenario {cfg.scenario.name}: {error}") from None
 
@@ -68,14 +100,14 @@ def pid_config(cfg: DictConfig) -> PidConfig:
     the scenario's shipped filter)."""
     filter_s = cfg.controller.derivative_filter_s
     if filter_s is None:
-        return PidConfig.for_scenario(cfg.scenario.name)
-    return PidConfig.for_scenario(cfg.scenario.name, derivative_filter_s=float(filter_s))
+        return PidConfig.for_scenario(model_scenario(cfg))
+    return PidConfig.for_scenario(model_scenario(cfg), derivative_filter_s=float(filter_s))
 
 
 def build_pid(cfg: DictConfig, gains: PidGains | None = None) -> PidController:
     """The PID of ``cfg``: ``gains`` if given, else ``controller.gains`` (a file), else the shipped defaults; its
     output map is the scenario's task's (``output_map_for``)."""
-    scenario = cfg.scenario.name
+    scenario = model_scenario(cfg)
     if gains is None:
         path = require_file(cfg, "controller.gains")
         if path is not None:
@@ -86,20 +118,11 @@ def build_pid(cfg: DictConfig, gains: PidGains | None = None) -> PidController:
     return PidController(scenario, gains, dt_s, pid_config(cfg), output_map_for(scenario, dt_s))
 
 
-def simulated_config(cfg: DictConfig) -> DictConfig:
-    """``cfg``, or for ``scenario=real`` a copy with ``scenario.name`` of the person's simulated model."""
-    if cfg.scenario.name != "real":
-        return cfg
-    model = cfg.copy()
-    OmegaConf.update(model, "scenario.name", simulated_scenario("real"))
-    return model
-
-
 def load_gains_file(cfg: DictConfig, path: Path) -> PidController:
     """The PID of a gains file (``controller.gains``), which must be for the run's scenario and tuned at its
     control period; a ``ConfigError`` naming the file otherwise."""
     try:
-        return PidController.load(path, expected_scenario=str(cfg.scenario.name),
+        return PidController.load(path, expected_scenario=model_scenario(cfg),
                                   expected_dt_s=float(cfg.scenario.env.control_period_s))  # fmt: skip
     except PidFileError as error:
         raise ConfigError(f"controller.gains={path}: {error}") from None
@@ -146,7 +169,7 @@ def check_checkpoint(cfg: DictConfig, path: Path, label: str) -> Any:
         info = read_checkpoint_info(path)
     except CheckpointError as error:
         raise ConfigError(f"{label}: {str(error).splitlines()[0]}") from None
-    scenario = simulated_scenario(str(cfg.scenario.name))
+    scenario = model_scenario(cfg)
     if info.task.name != scenario:
         raise ConfigError(f"{label}: checkpoint is for task '{info.task.name}', expected '{scenario}'")
     use_gru = bool(cfg.controller.agent.use_gru)

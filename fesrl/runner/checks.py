@@ -11,8 +11,8 @@ from omegaconf import DictConfig, OmegaConf
 
 from fesrl.config import ConfigError, NothingToDo, check_common
 from fesrl.envs.fes_env import check_control_period
-from fesrl.envs.scenarios import physics_timestep_s, simulated_scenario
-from fesrl.runner.build import check_checkpoint, sac_config
+from fesrl.envs.scenarios import physics_timestep_s
+from fesrl.runner.build import check_checkpoint, drives_device, model_scenario, sac_config
 from fesrl.runner.controllers import controller_kind
 from fesrl.runner.evaluation import evaluation_trajectories
 from fesrl.runner.hardware_config import check_real, check_simulated_stimulator
@@ -62,7 +62,7 @@ def check_session(cfg: DictConfig) -> None:
     if problem is not None:
         raise ConfigError(problem)
     from_file = require_file(cfg, "session.threshold.from_file")
-    hardware = cfg.stimulator.name != "sim"
+    hardware = drives_device(cfg)
     if from_file is not None and hardware:  # another subject's or device's ranges: refused before any device opens
         from fesrl.session.threshold_stage import check_owner
 
@@ -83,7 +83,7 @@ def check_physics_step(cfg: DictConfig) -> None:
     ``scenario=real``, of the person's model's (pre-training and tuning run on it at the same period)."""
     period = float(cfg.scenario.env.control_period_s)
     try:
-        check_control_period(period, physics_timestep_s(simulated_scenario(str(cfg.scenario.name))))
+        check_control_period(period, physics_timestep_s(model_scenario(cfg)))
     except ValueError as error:
         raise ConfigError(f"scenario.env.{error}") from None
 
@@ -163,7 +163,7 @@ def check_real_resume(cfg: DictConfig, resumed: Path) -> Any:
         if before is not None and before != now:
             raise ConfigError(f"resume={resumed} ran with {key}={before}, this command has {key}={now}")
     compare_groups(cfg, previous, resumed, REAL_RESUME_GROUPS, skip_suffixes=("port",))
-    if progress.thresholds and cfg.stimulator.name != "sim" and (resumed / "thresholds.json").is_file():
+    if progress.thresholds and drives_device(cfg) and (resumed / "thresholds.json").is_file():
         from fesrl.session.threshold_stage import check_owner
 
         check_owner(cfg, resumed / "thresholds.json", f"resume={resumed}")  # even when config.yaml is unreadable

@@ -21,7 +21,6 @@ from fesrl.runner.build import (
     load_gains_file,
     load_sac,
     sac_config,
-    simulated_config,
     trained_pid,
     trained_sac,
 )
@@ -66,7 +65,7 @@ def _check_pid(cfg: DictConfig) -> None:
     check_pid(cfg)
     path = require_file(cfg, "controller.gains")
     if path is not None:
-        load_gains_file(simulated_config(cfg), path)  # scenario=real: gains of the vertical model
+        load_gains_file(cfg, path)  # scenario=real: gains of its model, the vertical arm
 
 
 def _build_sac(cfg: DictConfig, env: FesEnv) -> Controller:

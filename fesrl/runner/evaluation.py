@@ -17,18 +17,17 @@ from fesrl.envs.fes_env import FesEnv
 from fesrl.envs.trajectories import TrajectoryError
 from fesrl.eval.metrics import episode_metrics
 from fesrl.eval.plots import tracking_figure
-from fesrl.runner.build import build_env
+from fesrl.runner.build import build_env, model_scenario
 from fesrl.runner.episodes import channel_fitness_percent, logged_episode, run_metadata
 
 
 def evaluation_trajectories(cfg: DictConfig) -> dict[str, Any]:
     """``{name: trajectory option}``: the scenario's test trajectories, or the user's CSV (``task.trajectory``),
     each checked as ``env.reset`` will check it (``ConfigError`` naming the file or name), without building the env."""
-    from fesrl.envs.scenarios import simulated_scenario
     from fesrl.envs.tasks import arm_task, cycling_task
     from fesrl.envs.trajectories import duration_s, test_trajectory, validate_trajectory
 
-    scenario = simulated_scenario(str(cfg.scenario.name))
+    scenario = model_scenario(cfg)
     task = cycling_task() if scenario == "cycling" else arm_task(scenario)
     period = float(cfg.scenario.env.control_period_s)
     path = require_file(cfg, "task.trajectory")

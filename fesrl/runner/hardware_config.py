@@ -12,6 +12,7 @@ from omegaconf import DictConfig, OmegaConf
 from fesrl.config import ConfigError
 from fesrl.envs.identification import StaircaseSchedule
 from fesrl.plants.hardware import whole_ticks
+from fesrl.runner.build import drives_device
 from fesrl.stim.limits import StimulationLimits
 
 HARDWARE_STIMULATORS = ("rehastim1", "rehastim2")
@@ -25,7 +26,7 @@ def check_real(cfg: DictConfig) -> None:
     if cfg.command == "tune":
         raise ConfigError("scenario=real: `fesrl train scenario=real controller=pid` tunes on the fitted model")
     staircase_schedule(cfg)
-    if cfg.stimulator.name == "sim":
+    if not drives_device(cfg):
         return
     for key in ("stimulator.port", "scenario.sensor.upper_arm_port", "scenario.sensor.forearm_port"):
         value = OmegaConf.select(cfg, key)
@@ -54,7 +55,7 @@ def check_real(cfg: DictConfig) -> None:
 
 def check_simulated_stimulator(cfg: DictConfig) -> None:
     """A hardware stimulator is only for ``scenario=real``."""
-    if cfg.stimulator.name != "sim":
+    if drives_device(cfg):
         raise ConfigError(f"stimulator={cfg.stimulator.name} drives a person: use it with scenario=real")
 
 
@@ -69,7 +70,7 @@ def staircase_schedule(cfg: DictConfig) -> StaircaseSchedule:
 
 def stimulator_settings(cfg: DictConfig) -> dict[str, Any]:
     """Keyword arguments of ``make_stimulator`` from the ``stimulator`` group, checked against the device."""
-    from fesrl.stim.current import REHASTIM1, REHASTIM2, CurrentRange
+    from fesrl.stim.current import DEVICES, CurrentRange
     from fesrl.stim.rehastim import stimulator_class
 
     s = cfg.stimulator
@@ -82,7 +83,7 @@ def stimulator_settings(cfg: DictConfig) -> dict[str, Any]:
     for key, values in per_channel.items():
         if len(values) != len(channels):
             raise ConfigError(f"stimulator.{key} has {len(values)} entries for {len(channels)} channels")
-    device = REHASTIM1 if s.name == "rehastim1" else REHASTIM2
+    device = DEVICES[str(s.name)]
     current_ranges = []
     for lo, hi, width in zip(s.current_min_ma, s.current_max_ma, s.pulse_width_us, strict=True):
         try:
@@ -110,6 +111,7 @@ def stimulator_settings(cfg: DictConfig) -> dict[str, Any]:
         "frequency_hz": float(s.frequency_hz), "timeout_s": float(s.ack_timeout_s), "limits": limits,
         "max_session_s": max_session_s, "deadman_s": float(s.deadman_s), "max_charge_uc": max_charge_uc,
         "control_period_s": float(cfg.scenario.env.control_period_s),  # the driver's slew trusts no longer a dt_s
+        "modulation": str(s.modulation),
     }  # fmt: skip
 
 

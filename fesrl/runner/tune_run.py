@@ -10,7 +10,7 @@ from omegaconf import DictConfig
 from fesrl.control.pid import PidGains
 from fesrl.envs.scenarios import make_env
 from fesrl.logging.run_record import RunRecord, write_record
-from fesrl.runner.build import build_pid, env_kwargs, pid_config
+from fesrl.runner.build import build_pid, env_kwargs, model_scenario, pid_config
 from fesrl.runner.episodes import logged_episode, run_metadata
 
 
@@ -26,7 +26,7 @@ def tune(cfg: DictConfig, run_dir: Path, env_overrides: dict[str, Any] | None = 
     kwargs = {**env_kwargs(cfg), **(env_overrides or {})}
     kwargs.pop("episode_s", None)
     result = tune_pid(
-        cfg.scenario.name,
+        model_scenario(cfg),
         env_kwargs=kwargs,
         budget_evaluations=int(tune.evaluations),
         episodes_per_eval=int(tune.episodes_per_evaluation),
@@ -45,7 +45,7 @@ def tune(cfg: DictConfig, run_dir: Path, env_overrides: dict[str, Any] | None = 
     controller.save(run_dir / "pid_gains.yaml")
     # Log the training episodes that define the tuned gains' fitness, replayed with those gains (the thousands of
     # candidate episodes in the worker processes are not logged).
-    tune_env = make_env(cfg.scenario.name, **kwargs, episode_s=float(tune.episode_s))
+    tune_env = make_env(model_scenario(cfg), **kwargs, episode_s=float(tune.episode_s))
     for i, (seed, rested) in enumerate(zip(result.episode_seeds, result.episode_rested, strict=True)):
         logged_episode(
             tune_env, controller, run_dir / "episodes" / f"tune_best_{i}.mcap",
@@ -56,7 +56,7 @@ def tune(cfg: DictConfig, run_dir: Path, env_overrides: dict[str, Any] | None = 
                "best_rmse": result.best_rmse, "initial_rmse": result.initial_rmse, "tv_weight": result.tv_weight,
                "wall_s": result.wall_s,
                "evaluations": result.evaluations, "history": result.history}  # fmt: skip
-    record = RunRecord("tune", cfg.scenario.name, str(cfg.controller.name), int(cfg.seed), tune=outcome)
+    record = RunRecord("tune", model_scenario(cfg), str(cfg.controller.name), int(cfg.seed), tune=outcome)
     write_record(run_dir, record)
     gains = result.gains
     fitness = "mean RMSE" if result.tv_weight == 0 else f"mean RMSE + TV penalty (tv_weight {result.tv_weight:g})"

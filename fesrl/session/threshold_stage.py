@@ -42,8 +42,13 @@ def device_record(cfg: DictConfig, stimulator: Any = None) -> dict[str, Any]:
     """The stimulator of the session: name, port, protocol and what the driver reports of its firmware."""
     name = str(cfg.stimulator.name)
     record: dict[str, Any] = {"name": name, "protocol": PROTOCOLS.get(name, "simulated")}
-    if name == "sim":
+    if "port" not in cfg.stimulator:  # a simulated stimulator: its device model
+        from fesrl.runner.build import simulated_device
+
+        record["device_model"] = simulated_device(cfg)
+        record["modulation"] = str(cfg.stimulator.modulation)
         return record
+    record["modulation"] = str(cfg.stimulator.modulation)
     record["port"] = str(cfg.stimulator.port)
     for key in ("firmware", "protocol_version"):
         value = getattr(stimulator, key, None) if stimulator is not None else None
@@ -122,7 +127,9 @@ def measure_on_device(cfg: DictConfig, settings: dict[str, Any], console: Operat
     except ValueError as error:
         raise ConfigError(f"session.threshold: {error}") from None
     ramp_ranges = [CurrentRange(0.0, float(r.current_max_ma), r.pulse_width_us) for r in ranges]
-    ramp_settings = with_ranges(cfg, settings, ramp_ranges)
+    # The ramp raises the current at the channel's pulse width, whatever the session's modulation: the range it
+    # measures is in mA at that width, which every modulation maps its charge onto (fesrl.stim.pulses).
+    ramp_settings = {**with_ranges(cfg, settings, ramp_ranges), "modulation": "current"}
     rates = ramp_settings["limits"].slew_rates(len(ramp_ranges))
     threshold = cfg.session.threshold
     ramp = RampSettings(float(threshold.start_ma), float(threshold.rate_ma_s), float(threshold.margin_fraction),

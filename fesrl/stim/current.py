@@ -1,17 +1,15 @@
-"""Normalised intensity to stimulation current: per-channel current range and the device's current grid (pure).
+"""A channel's current range and a device's limits and resolution (pure).
 
 A channel's current range is its motor threshold ``current_min_ma`` (the smallest current that gives a visible
-contraction), the largest current the volunteer tolerates ``current_max_ma`` and a fixed pulse width. An intensity
-under ``off_below`` (``fesrl.stim.limits.OFF_BELOW``) is off (0 mA); intensity in ``[off_below, 1]`` maps linearly
-onto ``current_min_ma..current_max_ma``, rounded *down* to the device's current step. Whatever the input (NaN, inf,
-negative, huge), the result is never above ``current_max_ma`` nor the device's maximum: the mapping clamps again even
-though its input already went through the ``SafetyGate``.
+contraction), the largest current the volunteer tolerates ``current_max_ma``, both at a pulse width
+``pulse_width_us``. ``DeviceCurrentLimits`` says what a stimulator can deliver and on which grid (``DEVICES``: the
+ideal device of the simulation, RehaStim 1 and 2). What a device delivers for an intensity is
+``fesrl.stim.pulses.stimulus_pulses``.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -26,8 +24,6 @@ IEC 60601-2-10 bounds a surface stimulator's energy per pulse (300 mJ into 500 o
 attention above 2 mA/cm^2, but sets no charge per phase (docs/reference/stimulation_safety.md). 30 uC is 2.5 times
 the default top of range (40 mA at 300 us: 12 uC) and half the devices' most (126-130 mA at 500 us: 63-65 uC);
 above it a config needs ``stimulator.allow_high_charge=true``."""
-_ROUNDING_TOLERANCE_MA = 1e-9
-"""Slack before rounding down, so that e.g. ``10 + 0.5 * 30`` computed as 24.999999999 still gives 25 mA."""
 
 
 @dataclass(frozen=True)
@@ -37,16 +33,18 @@ class DeviceCurrentLimits:
     Attributes:
         name: the device, for error messages.
         max_current_ma: largest current, in mA.
-        current_step_ma: currents are multiples of this, in mA.
+        current_step_ma: currents are multiples of this, in mA (0: any current, the ``ideal`` device).
         min_pulse_width_us: smallest non-zero pulse width, in us.
         max_pulse_width_us: largest pulse width, in us.
+        pulse_width_step_us: pulse widths are multiples of this, in us (0: any width).
     """
 
     name: str
-    max_current_ma: int
-    current_step_ma: int
-    min_pulse_width_us: int
-    max_pulse_width_us: int
+    max_current_ma: float
+    current_step_ma: float
+    min_pulse_width_us: float
+    max_pulse_width_us: float
+    pulse_width_step_us: float = 1
 
 
 REHASTIM1 = DeviceCurrentLimits(
@@ -59,6 +57,10 @@ REHASTIM2 = DeviceCurrentLimits(
     "RehaStim 2", sm2.MAX_CURRENT_MA, REHASTIM2_CURRENT_STEP_MA, sm2.MIN_PULSE_WIDTH_US, sm2.MAX_PULSE_WIDTH_US
 )
 """0-130 mA in 1 mA steps, pulse width 20-500 us (docs/reference/sciencemode.md, command 32; pysciencemode: 20 us)."""
+IDEAL = DeviceCurrentLimits("ideal", math.inf, 0, 0, math.inf, 0)
+"""The simulation's ideal stimulator: any current and pulse width, exactly as asked (``fesrl.stim.pulses``)."""
+DEVICES = {"ideal": IDEAL, "rehastim1": REHASTIM1, "rehastim2": REHASTIM2}
+"""The device models by name (``stimulator.device`` of ``stimulator=sim``; the drivers' own names)."""
 
 
 @dataclass(frozen=True)
@@ -114,37 +116,3 @@ def charge_per_phase_uc(current_ma: float | np.ndarray, pulse_width_us: float | 
     """Charge of one pulse phase (uC): ``current_ma * pulse_width_us / 1000``."""
     return np.asarray(current_ma, dtype=np.float64) * np.asarray(pulse_width_us, dtype=np.float64) / US_PER_MS
 
-
-def intensity_to_current_ma(
-    intensity: object, current_ranges: Sequence[CurrentRange], device: DeviceCurrentLimits, off_below: float = 0.0
-) -> np.ndarray:
-    """Current per channel for normalised intensities.
-
-    Args:
-        intensity: one value per channel (array-like, shape ``(channels,)``), normally the ``SafetyGate`` output.
-            Non-finite and non-positive values, and values under ``off_below``, give 0 mA; values above 1 count as 1.
-        current_ranges: one per channel, in the same order.
-        device: the stimulator's limits; every current range must be within them.
-        off_below: intensities under it are off (``fesrl.stim.limits.OFF_BELOW`` on every driver).
-
-    Returns:
-        Integer currents in mA, shape ``(channels,)``: 0 for an intensity under ``off_below`` (or 0), else
-        ``current_min_ma + intensity * (current_max_ma - current_min_ma)`` rounded down to
-        ``device.current_step_ma``, and at most ``current_max_ma`` and ``device.max_current_ma``.
-
-    Raises:
-        ValueError: wrong number of values, or a current range outside the device's limits.
-    """
-    for current_range in current_ranges:
-        current_range.check(device)
-    values = np.array(intensity, dtype=np.float64).reshape(-1)
-    if values.shape != (len(current_ranges),):
-        raise ValueError(f"{values.size} intensities for {len(current_ranges)} channels")
-    on = np.isfinite(values) & (values > 0.0) & (values >= off_below)
-    x = np.where(on, np.minimum(values, 1.0), 0.0)
-    lo = np.array([c.current_min_ma for c in current_ranges], dtype=np.float64)
-    hi = np.array([c.current_max_ma for c in current_ranges], dtype=np.float64)
-    step = device.current_step_ma
-    ceiling = np.floor(np.minimum(hi, device.max_current_ma) / step) * step
-    wanted = np.floor((lo + x * (hi - lo) + _ROUNDING_TOLERANCE_MA) / step) * step
-    return np.where(on, np.clip(wanted, 0.0, ceiling), 0.0).astype(np.int64)

@@ -99,6 +99,8 @@ def numeric_request(requested: object, n_channels: int) -> np.ndarray | None:
 
     Values are not checked (NaN and inf pass through); the result is a fresh array. Never raises.
     """
+    if type(requested) is np.ndarray and requested.dtype.kind == "f" and requested.shape == (n_channels,):
+        return requested.astype(np.float64)  # the common case, a controller's float array (a copy)
     if isinstance(requested, (bool, str, bytes, bytearray, memoryview)):
         return None  # np.asarray reads "0.5" as text and a memoryview as bytes; a bool is never an intensity
     if isinstance(requested, (list, tuple)) and not _all_real_numbers(requested):

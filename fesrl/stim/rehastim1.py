@@ -53,8 +53,8 @@ class RehaStim1(Stimulator):
     def _send_init(self) -> None:
         self._command(sm1.encode(self._init), sm1.Ident.INIT)
 
-    def _send_update(self, currents_ma: np.ndarray) -> None:
-        pulses = tuple(map(sm1.ChannelPulse, self._pulse_widths_us, map(int, currents_ma)))
+    def _send_update(self, currents_ma: np.ndarray, pulse_widths_us: np.ndarray) -> None:
+        pulses = tuple(map(sm1.ChannelPulse, map(int, pulse_widths_us), map(int, currents_ma)))
         self._command(sm1.encode(sm1.ChannelListUpdate(pulses)), sm1.Ident.UPDATE)
 
     def _send_stop(self) -> None:

@@ -70,8 +70,8 @@ class RehaStim2(Stimulator):
     def _send_init(self) -> None:
         self._transact(self._init, sm2.Command.INIT_CHANNEL_LIST_MODE_ACK)
 
-    def _send_update(self, currents_ma: np.ndarray) -> None:
-        pulses = tuple(map(sm2.ChannelPulse, self._pulse_widths_us, map(int, currents_ma)))
+    def _send_update(self, currents_ma: np.ndarray, pulse_widths_us: np.ndarray) -> None:
+        pulses = tuple(map(sm2.ChannelPulse, map(int, pulse_widths_us), map(int, currents_ma)))
         self._transact(sm2.StartChannelListMode(pulses), sm2.Command.START_CHANNEL_LIST_MODE_ACK)
 
     def _send_stop(self) -> None:

@@ -35,7 +35,7 @@ import serial
 
 from fesrl.stim import sciencemode1 as sm1
 from fesrl.stim import unconfirmed
-from fesrl.stim.current import MAX_CHARGE_PER_PHASE_UC, CurrentRange, DeviceCurrentLimits, intensity_to_current_ma
+from fesrl.stim.current import MAX_CHARGE_PER_PHASE_UC, CurrentRange, DeviceCurrentLimits
 from fesrl.stim.errors import (
     EMERGENCY_SWITCH,
     DeadmanStop,
@@ -48,6 +48,7 @@ from fesrl.stim.errors import (
     one_line,
 )
 from fesrl.stim.limits import StimulationLimits, clamp_intensity
+from fesrl.stim.pulses import check_modulation, stimulus_pulses
 from fesrl.stim.serial_port import open_serial
 
 _log = logging.getLogger(__name__)
@@ -103,6 +104,8 @@ class Stimulator(ABC):
             must be within it (``None``: no ceiling beyond the device's).
         control_period_s: the caller's control period (s): a ``dt_s`` declared to ``set_intensity`` counts for at
             most this long (``MAX_SLEW_WINDOW_S``).
+        modulation: what the intensity modulates, ``current``, ``pulse_width`` or ``charge``: the device model
+            ``fesrl.stim.pulses.stimulus_pulses``, the simulation's own.
 
     Raises:
         ValueError: a setting outside the device's limits, with one sentence per problem.
@@ -125,7 +128,9 @@ class Stimulator(ABC):
         deadman_s: float = DEADMAN_S,
         max_charge_uc: float | None = MAX_CHARGE_PER_PHASE_UC,
         control_period_s: float = MAX_SLEW_WINDOW_S,
+        modulation: str = "current",
     ) -> None:
+        self.modulation = check_modulation(modulation)
         self._check_settings(channels, current_ranges, frequency_hz, timeout_s, max_session_s, deadman_s, max_charge_uc)
         if not (math.isfinite(control_period_s) and 0 < control_period_s <= MAX_SLEW_WINDOW_S):
             raise ValueError(f"control_period_s must be in (0, {MAX_SLEW_WINDOW_S:g}] s, got {control_period_s}")
@@ -137,6 +142,7 @@ class Stimulator(ABC):
         self._ceilings = self.limits.ceilings(n)
         self._slew_rates = self.limits.slew_rates(n)
         self._currents = np.zeros(n, dtype=np.int64)
+        self._widths = np.asarray(self._pulse_widths_us, dtype=np.int64)
         self._intensity = np.zeros(n)
         self._lock = threading.RLock()  # re-entrant: a signal handler may stop() while this thread holds it
         self._closed = threading.Event()
@@ -228,7 +234,7 @@ class Stimulator(ABC):
     def _send_init(self) -> None: ...
 
     @abstractmethod
-    def _send_update(self, currents_ma: np.ndarray) -> None: ...
+    def _send_update(self, currents_ma: np.ndarray, pulse_widths_us: np.ndarray) -> None: ...
 
     @abstractmethod
     def _send_stop(self) -> None: ...
@@ -262,7 +268,7 @@ class Stimulator(ABC):
     @property
     def pulse_widths_us(self) -> np.ndarray:
         """The pulse width each channel last delivered (us; 0 where its current is 0), shape ``(channels,)``."""
-        return np.where(self._currents > 0, np.asarray(self._pulse_widths_us), 0).astype(np.int64)
+        return np.where(self._currents > 0, self._widths, 0).astype(np.int64)
 
     @property
     def stimulated_s(self) -> float:
@@ -285,7 +291,7 @@ class Stimulator(ABC):
             self._may_stimulate = True
             with self._failsafe():
                 self._send_init()
-                self._send_update(np.zeros(len(self.channels), dtype=np.int64))
+                self._send_update(np.zeros(len(self.channels), dtype=np.int64), np.asarray(self._pulse_widths_us))
             self._stimulating = True
             self._deliver(np.zeros(len(self.channels)), np.zeros(len(self.channels), dtype=np.int64), time.monotonic())
             self._last_change_s = -math.inf  # it was off: as if 0 had been held for ever (see ``_limit``)
@@ -310,10 +316,12 @@ class Stimulator(ABC):
                 raise StimulatorStateError(f"{self.name}: set_intensity() before start()")
             now_s = time.monotonic()
             safe = self._limit(intensity, now_s, dt_s)
-            currents = intensity_to_current_ma(safe, self.current_ranges, self.device, self.limits.off_below)
+            pulses = stimulus_pulses(safe, self.current_ranges, self.device, self.modulation, self.limits.off_below)
+            currents = pulses.current_ma.astype(np.int64)  # the devices' steps are whole mA and us
+            widths = np.where(currents > 0, pulses.pulse_width_us, self._pulse_widths_us).astype(np.int64)
             with self._failsafe():
-                self._send_update(currents)
-            self._deliver(safe, currents, now_s)
+                self._send_update(currents, widths)
+            self._deliver(safe, currents, now_s, widths)
             return currents.copy()
 
     def stop(self) -> None:
@@ -387,8 +395,10 @@ class Stimulator(ABC):
         limited[(limited < off_below) | (safe == 0.0)] = 0.0  # a channel switched off goes off at once
         return limited
 
-    def _deliver(self, safe: np.ndarray, currents: np.ndarray, now_s: float) -> None:
-        """Record what the device acknowledged: intensities, currents, the stimulation clock."""
+    def _deliver(self, safe: np.ndarray, currents: np.ndarray, now_s: float, widths: np.ndarray | None = None) -> None:
+        """Record what the device acknowledged: intensities, currents, pulse widths, the stimulation clock."""
+        if widths is not None:
+            self._widths = widths
         if not np.array_equal(safe, self._intensity):
             self._last_change_s = now_s
         self._intensity, self._currents, self._last_update_s = safe.copy(), currents, now_s

@@ -4,8 +4,9 @@
 #
 #   outputs/realtime_sessions/run_default.sh [RUN_DIR] [extra fesrl overrides...]
 #
-# The emulated (legacy) person has its motor threshold at 14 mA and full recruitment at 40 mA (300 us): the script
-# marks the first visible contraction at 16 mA and tolerates the configured ceiling (40 mA): range 16-36 mA.
+# The emulated person is the nominal one (stimulator.emulator.person=nominal): its recruitment starts at 10 mA at
+# 300 us and grows linearly up to 40 mA (its reference channel, person.stimulus); the script marks the first visible
+# contraction at 12 mA and tolerates the configured ceiling (40 mA): range 12-36 mA.
 # PROTOCOL=rehastim2 for the RehaStim 2; MOTOR_MA / TOLERATED_MA to mark elsewhere. Default rests (session.rest_s=120)
 # make a full session about 15 min longer than the ~20 min of stimulation and learning.
 set -u
@@ -27,12 +28,12 @@ done
 OVERRIDES=$(grep '^overrides: ' "$LOG" | head -n 1 | cut -d' ' -f2-)
 [ -n "$OVERRIDES" ] || { echo "run_default.sh: the emulator printed no overrides" >&2; cat "$LOG" >&2; exit 1; }
 # shellcheck disable=SC2086  # the overrides are separate words
-"$PY" -m fesrl.session.scripted_operator --motor-ma "${MOTOR_MA:-16}" --tolerated-ma "${TOLERATED_MA:-40}" -- \
+"$PY" -m fesrl.session.scripted_operator --motor-ma "${MOTOR_MA:-12}" --tolerated-ma "${TOLERATED_MA:-40}" -- \
   "$PY" -m fesrl.cli run scenario=real "stimulator=$PROTOCOL" $OVERRIDES session.go_ahead=stdin \
   session.subject.id=EMU01 session.subject.arm=right session.subject.operator=script \
   "session.subject.electrode_type='self-adhesive hydrogel'" "session.subject.electrode_size='50x50 mm'" \
   "session.subject.placement='biceps: motor point and distal third'" \
-  "session.subject.notes='fesrl emulate legacy person'" "hydra.run.dir=$RUN_DIR" "$@"
+  "session.subject.notes='fesrl emulate nominal person'" "hydra.run.dir=$RUN_DIR" "$@"
 STATUS=$?
 echo "run_default.sh: session exit code $STATUS; outputs in $RUN_DIR"
 exit $STATUS

@@ -9,8 +9,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from fesrl.stim.current import REHASTIM1, REHASTIM2, CurrentRange, DeviceCurrentLimits, intensity_to_current_ma
+from fesrl.stim.current import REHASTIM1, REHASTIM2, CurrentRange, DeviceCurrentLimits
 from fesrl.stim.limits import SafetyGate, StimulationLimits
+from fesrl.stim.pulses import intensity_to_current_ma
 
 FAST = settings(max_examples=200, deadline=None)
 DEVICES = [REHASTIM1, REHASTIM2]

@@ -1,6 +1,6 @@
-"""``fesrl emulate`` serving a preset person (``stimulator.emulator.person``): the same person and arm as a simulated
-session's, the client's current mapping inverted, the legacy person unchanged, bad values refused
-(fesrl/emulator/command.py, fesrl/emulator/person.py)."""
+"""``fesrl emulate`` serving a person preset (``stimulator.emulator.person``): the same person, the same arm and the
+same strength-duration mapping of the delivered pulses as a simulated session's (one person, one physics), whatever
+current range the client configured; bad values refused (fesrl/emulator/command.py, fesrl/emulator/person.py)."""
 
 from __future__ import annotations
 
@@ -14,17 +14,14 @@ import numpy as np
 import pytest
 
 from fesrl.emulator.command import EmulatedArm, EmulatedPerson, PersonConfig
-from fesrl.emulator.person import (
-    ServedImperfections,
-    delay_samples,
-    intensity_from_output,
-    served_person,
-)
+from fesrl.emulator.person import ServedImperfections, delay_samples, pulse_intensity, served_person
 from fesrl.emulator.stimulator import ChannelOutput
+from fesrl.physiology.strength_duration import StimulusReference, equivalent_intensity
 from fesrl.plants.arm import ArmPlant
 from fesrl.plants.person import nominal_person, person_from_mapping
 from fesrl.plants.sensing import SensingSettings, efficacy_gain
-from fesrl.stim.current import REHASTIM1, REHASTIM2, CurrentRange, intensity_to_current_ma
+from fesrl.stim.current import REHASTIM1, REHASTIM2, CurrentRange
+from fesrl.stim.pulses import intensity_to_current_ma
 
 FESRL = shutil.which("fesrl") or str(Path(sys.executable).with_name("fesrl"))
 CURRENT_RANGE = CurrentRange(10.0, 40.0, 300)
@@ -37,10 +34,19 @@ def output_for(u: float, current_range: CurrentRange = CURRENT_RANGE, device=REH
     return ChannelOutput(1, current, current_range.pulse_width_us, 50.0, 1) if current else ChannelOutput(1)
 
 
-def intensities(steps: int) -> np.ndarray:
-    """A staircase of intensities on RehaStim 1's 2 mA grid over 10..40 mA (so they survive the mapping exactly)."""
-    levels = np.array([0.0, 12, 20, 8, 26, 0]) / 30  # (current - 10 mA) / 30 mA, even currents
-    return levels[np.arange(steps) * len(levels) // steps]
+def staircase(steps: int) -> list[ChannelOutput]:
+    """Pulses a client might send (mA, us), each held ``steps // 6`` steps: off, then at the reference width and at
+    others (the same charge at 200 and 450 us as at 300 us, and stronger), then off."""
+    pulses = [(0, 0), (22, 300), (30, 200), (16, 450), (36, 300), (0, 0)]
+    outputs = [ChannelOutput(1, ma, us, 50.0, 1) if ma else ChannelOutput(1) for ma, us in pulses]
+    return [outputs[k * len(outputs) // steps] for k in range(steps)]
+
+
+def equivalent(outputs: list[ChannelOutput], reference: StimulusReference) -> np.ndarray:
+    """What the simulation's device path makes of these pulses: ``equivalent_intensity`` (off: 0 mA)."""
+    current = np.array([o.current_ma if o.active else 0 for o in outputs], dtype=float)
+    width = np.array([o.pulse_width_us for o in outputs], dtype=float)
+    return equivalent_intensity(current, width, reference)
 
 
 def plant_angles(person, drive: np.ndarray) -> np.ndarray:
@@ -50,33 +56,125 @@ def plant_angles(person, drive: np.ndarray) -> np.ndarray:
     return np.array([plant.apply(np.array([d]), STEP_S).values[0] for d in drive])
 
 
-def test_nominal_preset_arm_is_the_simulated_arm_fed_the_clients_intensity():
-    u = intensities(750)
-    arm = EmulatedArm(PersonConfig(person="nominal"), CURRENT_RANGE)
-    served = np.array([arm.step(output_for(x)) for x in u])
-    np.testing.assert_allclose(served, plant_angles(nominal_person(), u), rtol=0, atol=1e-9)
+def test_nominal_arm_is_the_simulated_arm_fed_the_pulses_equivalent_intensity():
+    outputs = staircase(750)
+    arm = EmulatedArm(PersonConfig())
+    assert arm.config.person == "nominal" and arm.person == nominal_person()
+    served = np.array([arm.step(o) for o in outputs])
+    drive = np.clip(equivalent(outputs, nominal_person().stimulus), 0, 1)
+    np.testing.assert_allclose(served, plant_angles(nominal_person(), drive), rtol=0, atol=1e-9)
     assert served.max() > served[0] + 20  # the staircase moves the arm
 
 
+def test_drive_is_the_equivalent_intensity_and_the_linear_map_at_the_reference():
+    """(a) The drive of a pulse is ``equivalent_intensity`` on the person's reference; at the reference's width it is
+    ``(mA - 10) / 30``; off, or below the reference's 10 mA, it is 0 (recruits nothing)."""
+    reference = nominal_person().stimulus
+    assert (reference.current_min_ma, reference.current_max_ma, reference.pulse_width_us) == (10.0, 40.0, 300.0)
+    for ma, us in [(10, 300), (16, 300), (25, 300), (40, 300), (24, 200), (18, 500), (30, 150), (14, 400)]:
+        output = ChannelOutput(1, ma, us, 50.0, 1)
+        arm = EmulatedArm(PersonConfig())
+        arm.step(output)
+        expected = float(equivalent_intensity(ma, us, reference))
+        assert pulse_intensity(output, reference) == pytest.approx(expected, abs=1e-12)
+        assert arm.drive == pytest.approx(min(max(expected, 0.0), 1.0), abs=1e-12)
+        if us == 300:
+            assert arm.drive == pytest.approx((ma - 10) / 30, abs=1e-12)
+    for output in (ChannelOutput(1), ChannelOutput(1, 30, 300, 0.0, 0), ChannelOutput(1, 8, 300, 50.0, 1)):
+        arm = EmulatedArm(PersonConfig())
+        arm.step(output)
+        assert pulse_intensity(output, reference) < 0 and arm.drive == 0.0
+    arm = EmulatedArm(PersonConfig())
+    arm.step(ChannelOutput(1, 50, 300, 50.0, 1))  # stronger than the reference's intensity 1: saturated
+    assert arm.drive == 1.0
+
+
+def test_at_equal_charge_the_shorter_stronger_pulse_drives_more():
+    """(b) Weiss's law: strength ``I * PW / (PW + c)``, so at equal charge the shorter pulse (higher current) is the
+    stronger one; a longer pulse needs less current but more charge for the same drive."""
+    reference = nominal_person().stimulus
+    c = reference.chronaxie_us
+    drives = {}
+    for ma, us in [(36, 200), (24, 300), (16, 450), (12, 600)]:  # 7.2 uC each
+        arm = EmulatedArm(PersonConfig())
+        arm.step(ChannelOutput(1, ma, us, 50.0, 1))
+        drives[us] = arm.drive
+        strength_ma = ma * us / (us + c) * (300 + c) / 300  # mA at 300 us of the same strength
+        assert arm.drive == pytest.approx(max((strength_ma - 10) / 30, 0.0), abs=1e-12)
+    assert drives[200] > drives[300] > drives[450] > drives[600] > 0.0
+    assert drives[300] == pytest.approx((24 - 10) / 30)
+    # the same drive as 24 mA at 300 us takes less current at 450 us, but more charge
+    ma_450 = 24 * 300 / (300 + c) * (450 + c) / 450
+    assert ma_450 < 24 and ma_450 * 450 > 24 * 300
+    assert pulse_intensity(ChannelOutput(1, ma_450, 450, 50.0, 1), reference) == pytest.approx(drives[300])
+
+
+@pytest.mark.parametrize("device", [REHASTIM1, REHASTIM2])
+def test_the_clients_current_range_does_not_matter(device):
+    """(c) Two clients with different ranges: whatever intensity each meant, the same delivered (mA, us) gives the
+    same drive, and a client whose range starts below the person's 10 mA drives nothing there."""
+    ranges = [CURRENT_RANGE, CurrentRange(4.0, 30.0, 300), CurrentRange(12.0, 60.0, 300)]
+    by_pulse: dict[tuple[int, int], set[float]] = {}
+    meant: dict[tuple[int, int], set[float]] = {}
+    for current_range in ranges:
+        for u in np.linspace(0.05, 1.0, 40):
+            output = output_for(u, current_range, device)
+            arm = EmulatedArm(PersonConfig())
+            arm.step(output)
+            key = (output.current_ma, output.pulse_width_us)
+            by_pulse.setdefault(key, set()).add(arm.drive)
+            meant.setdefault(key, set()).add(round(float(u), 3))
+            assert arm.drive == pytest.approx(min(max((output.current_ma - 10) / 30, 0.0), 1.0), abs=1e-12)
+    assert all(len(drives) == 1 for drives in by_pulse.values())
+    assert any(len(us) > 1 for us in meant.values())  # the same pulse meant different intensities to the clients
+    assert by_pulse[(8, 300)] == {0.0}  # 8 mA: intensity 0.15 to the 4-30 mA client, nothing to the person
+
+
+def test_one_physics_the_emulators_4ms_steps_move_the_arm_as_the_envs_01s_steps():
+    """(d) The emulator stepping ``ArmPlant`` every 4 ms and the simulated session stepping it every 0.1 s (in 20 ms
+    activation spans) give the same elbow angle under the same pulses."""
+    person = nominal_person()
+    for ma, us in [(30, 300), (20, 400), (34, 200)]:
+        output = ChannelOutput(1, ma, us, 50.0, 1)
+        arm = EmulatedArm(PersonConfig())
+        per_step = round(0.1 / STEP_S)
+        emulated = []
+        for k in range(20 * per_step):  # 2 s
+            arm.step(output)
+            if (k + 1) % per_step == 0:
+                emulated.append(arm.true_angle_deg)
+        plant = ArmPlant("vertical", nominal_person(), random_initial_fitness=1.0)
+        rest = plant.reset(np.random.default_rng(0), randomize=False).values[0]
+        u = np.array([float(equivalent_intensity(ma, us, person.stimulus))])
+        stepped = [plant.apply(u, 0.1).values[0] for _ in range(20)]
+        assert arm.rest_angle_deg == pytest.approx(rest)
+        np.testing.assert_allclose(emulated, stepped, rtol=0, atol=0.5)
+        assert stepped[-1] > rest + 40  # it moved
+
+
 def test_population_person_arm_is_its_plant_behind_its_delay_and_efficacy_drift():
-    """Person 1000: its plant, fed u delayed by its delay_s and scaled by the efficacy since the
-    first stimulation-on; the angle served differs from the plant's by its IMU noise and bias."""
+    """Person 1000: its plant, fed the pulses' equivalent intensity on its own reference (its drawn chronaxie)
+    delayed by its delay_s and scaled by the efficacy since the first stimulation-on, within [0, 1]; the angle
+    served differs from the plant's by its IMU noise and bias."""
     config = PersonConfig(person="population", person_seed=1000)
     person = served_person("population", 1000)
     sensing = person.sensing
     assert person.name == "population-1000" and sensing.delay_s > 0.02 and sensing.angle_noise_deg > 0.5
     assert abs(sensing.gain_drift_per_min) > 0.005
-    u = intensities(1500)
-    arm = EmulatedArm(config, CURRENT_RANGE)
+    assert person.stimulus.chronaxie_us != nominal_person().stimulus.chronaxie_us  # drawn
+    outputs = staircase(1500)
+    u = equivalent(outputs, person.stimulus)
+    arm = EmulatedArm(config)
     served, true = [], []
-    for x in u:
-        served.append(arm.step(output_for(x)))
+    for output in outputs:
+        served.append(arm.step(output))
         true.append(arm.true_angle_deg)
     lag = round(sensing.delay_s / STEP_S)
-    first_on = int(np.argmax(u > 0))
-    expected = np.zeros_like(u)
-    for k in range(lag, len(u)):
-        expected[k] = u[k - lag] * efficacy_gain((k - first_on) * STEP_S, sensing.gain_drift_per_min)
+    first_on = next(k for k, o in enumerate(outputs) if o.active)
+    expected = np.zeros(len(outputs))
+    for k in range(lag, len(outputs)):
+        gain = efficacy_gain((k - first_on) * STEP_S, sensing.gain_drift_per_min) if k >= first_on else 1.0
+        expected[k] = u[k - lag] * gain
     np.testing.assert_allclose(true, plant_angles(person, np.clip(expected, 0, 1)), rtol=0, atol=1e-9)
     noise = np.array(served) - np.array(true)
     assert 0.7 * sensing.angle_noise_deg < noise.std() < 1.3 * sensing.angle_noise_deg
@@ -97,60 +195,18 @@ def test_emulated_person_is_the_simulated_sessions_person():
     assert served_person("population", 1003) != served_person("population", 1004)
 
 
-@pytest.mark.parametrize("device", [REHASTIM1, REHASTIM2])
-@pytest.mark.parametrize("current_range", [CURRENT_RANGE, CurrentRange(8.0, 31.0, 200)])
-def test_intensity_from_output_inverts_the_clients_current_mapping(device, current_range):
-    span = current_range.current_max_ma - current_range.current_min_ma
-    resolution = device.current_step_ma / span
-    for u in np.linspace(0.0, 1.0, 301):
-        back = intensity_from_output(output_for(u, current_range, device), current_range)
-        assert 0.0 <= back <= 1.0 and 0.0 <= u - back < resolution + 1e-12
-    for k in range(0, int(span) + 1, device.current_step_ma):  # every current on the grid comes back exactly
-        back = intensity_from_output(output_for(k / span, current_range, device), current_range)
-        assert back == pytest.approx(k / span, abs=1e-12)
-    # The same charge at another pulse width is the same intensity; inactive output is 0.
-    double = ChannelOutput(1, 12, 2 * CURRENT_RANGE.pulse_width_us, 50.0, 1)
-    assert intensity_from_output(double, CURRENT_RANGE) == pytest.approx((24 - 10) / 30)
-    assert intensity_from_output(ChannelOutput(1, 30, 300, 0.0, 0), CURRENT_RANGE) == 0.0
-    assert intensity_from_output(ChannelOutput(1, 6, 20, 50.0, 1), CurrentRange(6, 6, 20)) == 1.0  # one current
-
-
-LEGACY_GOLDEN = {  # angles every 0.5 s of the schedule below, from person_plant + recruitment_drive before presets
-    PersonConfig(): [5.494263, 76.242326, 96.752067, 97.870393, 103.284127, 104.011084, 41.204744, 4.325593],
-    PersonConfig(strength=1.5, threshold_ma=18.0, fatigue_rate=3.0): [
-        5.494263, 100.306926, 104.975807, 104.559291, 110.021494, 110.561314, 57.823448, 3.848658],
-}  # fmt: skip
-
-
-def legacy_schedule(k: int) -> ChannelOutput:
-    t = k * STEP_S
-    if 0.5 <= t < 2.0:
-        return ChannelOutput(1, 30, 300, 50.0, 1)
-    if 2.0 <= t < 3.0:
-        return ChannelOutput(1, 26, 400, 40.0, 1)  # charge-scaled to the 300 us reference
-    return ChannelOutput(1)
-
-
-@pytest.mark.parametrize("config", list(LEGACY_GOLDEN))
-def test_person_null_keeps_the_legacy_emulated_arm(config):
-    arm = EmulatedArm(config)
-    assert arm.person is None and arm.imperfections is None
-    assert arm.rest_angle_deg == pytest.approx(5.49446274936676, abs=1e-6)
-    angles = [arm.step(legacy_schedule(k)) for k in range(1000)]
-    np.testing.assert_allclose(angles[124::125], LEGACY_GOLDEN[config], atol=2e-6)
-
-
 def test_bad_person_settings_are_refused():
-    with pytest.raises(ValueError, match="conflicts with strength, fatigue_rate"):
-        PersonConfig(person="population", strength=1.5, fatigue_rate=2.0)
-    with pytest.raises(ValueError, match="conflicts with threshold_ma"):
-        PersonConfig(person="nominal", threshold_ma=18.0)
     with pytest.raises(ValueError, match="unknown person preset 'nope'"):
         PersonConfig(person="nope")
+    with pytest.raises(ValueError, match="must be a person preset name"):
+        PersonConfig(person=None)
     for seed in (-1, 1.5, "3", True):
         with pytest.raises(ValueError, match="person_seed"):
             PersonConfig(person="population", person_seed=seed)
+    with pytest.raises(TypeError):  # the legacy four-number person is gone
+        PersonConfig(threshold_ma=18.0)
     assert PersonConfig(person="population", person_seed=1003).describe() == "population-1003"
+    assert PersonConfig().describe() == "nominal"
 
 
 def test_imperfections_delay_gain_and_reproducible_noise():
@@ -166,6 +222,8 @@ def test_imperfections_delay_gain_and_reproducible_noise():
     assert a[0] == a[1] != b and a[0] != 40.0
     quiet = ServedImperfections(SensingSettings(), STEP_S, seed=3)
     assert quiet.sense(40.0) == 40.0 and quiet.deliver(0.3, 5.0) == 0.3
+    assert quiet.deliver(-1 / 3, None) == 0.0 and quiet.deliver(1.4, 2.0) == 1.0  # below intensity 0: nothing
+    assert served.deliver(-0.5, 3.0) >= 0.0
 
 
 def run_emulate(*overrides: str, timeout: float = 60) -> subprocess.CompletedProcess[str]:
@@ -180,7 +238,8 @@ def run_emulate(*overrides: str, timeout: float = 60) -> subprocess.CompletedPro
         ("stimulator.emulator.person_seed=-3", "person_seed=-3 must be an integer >= 0"),
         ("stimulator.emulator.person_seed=1.5", "person_seed=1.5: Value '1.5' of type 'float' could not be converted"),
         ("stimulator.emulator.person_seed=abc", "person_seed=abc: Value 'abc' of type 'str' could not be converted"),
-        ("stimulator.emulator.strength=1.5", "conflicts with strength"),
+        ("stimulator.emulator.strength=1.5", "'stimulator.emulator.strength': no such key"),  # no four-number person
+        ("stimulator.emulator.person=null", "field 'stimulator.emulator.person' is not Optional"),
     ],
 )
 @pytest.mark.slow
@@ -197,8 +256,22 @@ def test_cli_serves_and_names_a_population_person():
                          "stimulator.emulator.duration_s=0.3")  # fmt: skip
     assert result.returncode == 0, result.stderr
     lines = result.stdout.splitlines()
-    assert lines[0].startswith("/dev/") and lines[2].startswith("person population-1003 on channel 1: ")
-    assert "10-40 mA at 300 us" in lines[2] and lines[-1] == "emulator closing"
+    chronaxie = served_person("population", 1003).stimulus.chronaxie_us
+    assert lines[0].startswith("/dev/") and lines[2] == (
+        "person population-1003 on channel 1: intensity 0-1 of its curves is 10-40 mA at 300 us, "
+        f"chronaxie {chronaxie:.0f} us"
+    )
+    assert lines[-1] == "emulator closing"
+
+
+def test_cli_serves_the_nominal_person_by_default_whatever_the_clients_range():
+    result = run_emulate("stimulator.current_min_ma=[4.0]", "stimulator.current_max_ma=[30.0]",
+                         "stimulator.emulator.duration_s=0.3")  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    lines = result.stdout.splitlines()
+    assert lines[2] == (
+        "person nominal on channel 1: intensity 0-1 of its curves is 10-40 mA at 300 us, chronaxie 460 us"
+    )
 
 
 def test_population_person_through_the_pty_moves_when_stimulated():
@@ -212,15 +285,16 @@ def test_population_person_through_the_pty_moves_when_stimulated():
             time.sleep(0.02)
 
     config = PersonConfig(person="population", person_seed=1003)
-    with EmulatedPerson("rehastim1", config, current_range=CURRENT_RANGE) as emulated:
+    client_range = CurrentRange(14.0, 40.0, 300)  # not the person's 10-40 mA: only the pulses count
+    with EmulatedPerson("rehastim1", config) as emulated:
         rest = emulated.rest_angle_deg
         assert abs(emulated.angle_deg - rest) < 8  # noise of about 1 deg, no stimulation
-        with make_stimulator("rehastim1", port=emulated.stimulator_path, channels=(1,), current_ranges=(CURRENT_RANGE,),
+        with make_stimulator("rehastim1", port=emulated.stimulator_path, channels=(1,), current_ranges=(client_range,),
                              timeout_s=0.1) as stim:  # fmt: skip
             stim.start()
-            assert stim.set_intensity(np.array([0.7])).tolist() == [30]  # 10 + 0.7 * 30 = 31, 2 mA grid
-            wait_until(lambda: emulated.drive > 0, 5.0)  # after its 0.2 s delay
-            assert emulated.drive == pytest.approx(20 / 30, rel=1e-3)  # the intensity 30 mA stands for
+            assert stim.set_intensity(np.array([0.7])).tolist() == [32]  # 14 + 0.7 * 26 = 32.2, 2 mA grid
+            wait_until(lambda: emulated.drive > 0, 5.0)  # after its delay
+            assert emulated.drive == pytest.approx((32 - 10) / 30, rel=1e-3)  # 32 mA at 300 us on its 10-40 mA
             wait_until(lambda: emulated.arm.true_angle_deg > rest + 30, 10.0)
             assert emulated.angle_deg > rest + 25
             stim.stop()

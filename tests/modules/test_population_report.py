@@ -54,6 +54,7 @@ def test_each_run_has_its_role_from_its_config(expected: str) -> None:
 def test_runs_outside_a_simulated_session_have_no_role() -> None:
     hardware = config("1003", "run", "sac")
     hardware["stimulator"]["name"] = "rehastim1"
+    hardware["stimulator"]["port"] = "/dev/ttyUSB0"  # a device driver: a port to open
     vertical = config("1003", "run", "sac")
     vertical["scenario"]["name"] = "vertical"
     other_checkpoint = config("1003", "eval", "sac", checkpoint="/runs/a/checkpoints/latest.pt")

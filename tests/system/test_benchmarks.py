@@ -23,7 +23,7 @@ def test_bench_sim_smoke(tmp_path: Path) -> None:
                         "--out", str(out), cwd=tmp_path)  # fmt: skip
     assert result.returncode == 0, result.stderr
     data = json.loads(out.read_text())
-    assert set(data) == {"vertical", "cycling"}
+    assert set(data) == {"vertical/ideal", "vertical/rehastim1", "cycling/ideal", "cycling/rehastim1"}
     for row in data.values():  # the rows describe the scenario that ran (no timing bound: a smoke test)
         assert 0 < row["realtime_factor"] < row["mujoco_realtime_factor"] * 10, row  # bare MuJoCo is not 10x slower
         assert row["control_period_s"] / row["timestep_s"] == pytest.approx(round(row["control_period_s"] /

@@ -17,6 +17,7 @@ import time
 from collections.abc import Iterator
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from fesrl.logging.mcap_read import read_episode
@@ -122,7 +123,7 @@ def stimulating_eval(protocol: str, emulator: Emulator, tmp_path: Path) -> tuple
 
 SCRIPTED_OPERATOR = [sys.executable, "-m", "fesrl.session.scripted_operator", "--motor-ma", "16",
                      "--tolerated-ma", "40", "--"]  # fmt: skip
-"""Marks the emulated person's motor threshold (14 mA at 300 us: first contraction at 16 mA) and tolerates the
+"""Marks a motor threshold at 16 mA (the emulated nominal person recruits from 10 mA at 300 us) and tolerates the
 configured ceiling (40 mA): range 16-36 mA."""
 SUBJECT = ["session.subject.id=S01", "session.subject.arm=right", "session.subject.operator=op1",
            "session.subject.placement='biceps motor point'"]  # fmt: skip
@@ -162,7 +163,7 @@ def test_a_whole_session_calibrates_identifies_finetunes_and_evaluates(protocol,
     assert 0.02 <= fit["recruitable_fraction"] <= 1.0 and fit["rmse_deg"] < 10.0
     assert metrics["train"]["phases"] == {"pretrain": 2, "finetune": 2}
     assert [row["episode"] for row in metrics["train"]["history"]] == [0, 1, 2, 3]
-    assert metrics["eval"]["trajectory"]["rmse"] < 40.0
+    assert metrics["eval"]["trajectory"]["rmse"] < 60.0  # a 2 + 2 episode policy: an arm in range, not tracking
     timing = metrics["eval_timing"]  # its bounds are bench_realtime's; here: the record describes the loop that ran
     assert metrics["timing"]["ticks"] > 0
     assert timing["jitter_p50_ms"] <= timing["jitter_p99_ms"] <= timing["jitter_max_ms"]
@@ -194,8 +195,9 @@ def test_a_pid_session_tunes_on_the_fitted_model_then_evaluates_on_the_person(pr
     metrics = json.loads((run_dir / "metrics.json").read_text())
     assert metrics["tune"]["evaluations"] >= 4 and metrics["identification"]["evaluations"] >= 12
     assert (run_dir / "pid_gains.yaml").is_file() and metrics["eval"]["trajectory"]["rmse"] < 40.0
-    tuned = read_episode(run_dir / "episodes" / "tune_best_0.mcap")  # tuned on the fitted model, in simulation
-    assert tuned.complete and tuned.current_ma is None
+    tuned = read_episode(run_dir / "episodes" / "tune_best_0.mcap")  # tuned on the fitted model, in simulation,
+    assert tuned.complete  # through the session's device model: RehaStim 1's 2 mA grid on the measured range
+    assert set(np.unique(tuned.current_ma)) <= {0.0, *map(float, range(16, 41, 2))}
 
 
 @pytest.mark.parametrize("protocol", ["rehastim1"])
@@ -231,7 +233,7 @@ def test_a_stopped_session_resumes_at_its_first_unfinished_stage(protocol, emula
     metrics = json.loads((run_dir / "metrics.json").read_text())
     assert metrics["train"]["phases"] == {"pretrain": 2, "finetune": 3}
     assert [row["episode"] for row in metrics["train"]["history"]] == [0, 1, 2, 3, 4]
-    assert metrics["eval"]["trajectory"]["rmse"] < 40.0
+    assert metrics["eval"]["trajectory"]["rmse"] < 60.0  # a 2 + 2 episode policy: an arm in range, not tracking
     finished = json.loads((run_dir / "session.json").read_text())
     assert finished["evaluated"] and finished["stimulated_s"] > stopped["stimulated_s"]  # counted on, not from 0
     again = client(protocol, emulator, "run", tmp_path / "third", *session, f"resume={run_dir}")
@@ -299,9 +301,10 @@ def test_a_simulated_session_runs_the_same_recipe_on_a_drawn_person_without_devi
     assert len(evaluation.time_s) == 30 and evaluation.applied.max() > 0  # 3 s at 10 Hz, stimulating the person
     fit = metrics["identification"]
     assert fit["rmse_deg"] < fit["initial_rmse_deg"]  # the fitted nominal model replays the drawn person better
-    calibration = read_episode(run_dir / "episodes" / "staircase.mcap")
-    assert calibration.complete and calibration.current_ma is None  # simulated: no device currents
-    assert calibration.pulse_width_us is None
+    calibration = read_episode(run_dir / "episodes" / "staircase.mcap")  # through the hardware default device model:
+    assert calibration.complete  # RehaStim 1, 10-40 mA at 300 us; levels 0.1-0.6 rounded down to its 2 mA grid
+    assert set(np.unique(calibration.current_ma)) == {0.0, 12.0, 16.0, 18.0, 22.0, 24.0, 28.0}
+    assert set(np.unique(calibration.pulse_width_us)) == {0.0, 300.0}
     progress = json.loads((run_dir / "session.json").read_text())
     assert progress["identification"] and progress["prepared"] and progress["evaluated"]
     assert not progress["imu_alignment"]  # no IMUs to calibrate
@@ -333,25 +336,36 @@ def test_a_key_on_the_terminal_stops_stimulation(protocol, emulator, tmp_path):
 
 
 def test_identification_through_the_devices_recovers_the_emulated_persons_arm(tmp_path):
-    """A stronger person with a higher motor threshold, seen only through the RehaStim 2 and the two BNO055s."""
+    """The nominal person seen only through the RehaStim 2 and the two BNO055s, by a client whose range (14-40 mA)
+    is not the person's 10-40 mA reference: the person answers the pulses it gets, and identification replays the
+    staircase through the session's device model onto the model's reference, so it finds the person's own curve
+    (threshold 0, at 10 mA; fraction 0.3) and not the client's intensities' (one person, one physics)."""
     from hydra import compose, initialize_config_module
 
     from fesrl.emulator.command import EmulatedPerson, PersonConfig
+    from fesrl.envs.identification import replay_rmse
     from fesrl.plants.person import nominal_person
     from fesrl.real_session import real_env, record_staircase_and_identify
     from fesrl.session_devices import hardware_plant
 
-    person = PersonConfig(strength=1.5, threshold_ma=18.0, saturation_ma=40.0)
-    with EmulatedPerson("rehastim2", person) as emulated:
+    with EmulatedPerson("rehastim2", PersonConfig(person="nominal")) as emulated:
         with initialize_config_module(config_module="fesrl.configs", version_base="1.3"):
             cfg = compose("config", [*emulated.client_overrides().split(), "scenario=real", "stimulator=rehastim2",
                                      "controller=pid", "command=train", *TOLERANT[:1], "session.go_ahead=auto",
+                                     "stimulator.current_min_ma=[14.0]", "stimulator.current_max_ma=[40.0]",
                                      "scenario.staircase.levels=[0.3,0.35,0.4,0.45,0.35]",
                                      "scenario.staircase.hold_s=1.5",
                                      "scenario.identification.max_evaluations=120"])  # fmt: skip
         with hardware_plant(cfg, tmp_path) as plant:
-            fit = record_staircase_and_identify(cfg, real_env(cfg, plant), tmp_path)
-    # The config maps intensity (0, 1] to 10..40 mA: the person's 18 mA threshold sits at (18 - 10) / 30.
-    assert fit.recruitable_fraction == pytest.approx(nominal_person().arm.reachable_fraction * 1.5, rel=0.1)
-    assert fit.recruitment_threshold == pytest.approx((18 - 10) / 30, abs=0.03)
-    assert fit.rmse_deg < 0.5 * fit.initial_rmse_deg
+            env = real_env(cfg, plant)
+            fit = record_staircase_and_identify(cfg, env, tmp_path)
+    arm = nominal_person().arm
+    assert fit.recruitable_fraction == pytest.approx(arm.reachable_fraction, rel=0.1)
+    assert fit.recruitment_threshold == pytest.approx(arm.recruitment.threshold, abs=0.03)
+    assert fit.rmse_deg < 2.0
+    # The client's intensities taken as the person's (the old inverted range): 0.3 of 14-40 mA is 21 mA, 0.37 on
+    # the person's 10-40 mA; the true person misfits them.
+    recorded = read_episode(tmp_path / "episodes" / "staircase.mcap")
+    angle = recorded.measured["elbow_angle_deg"]
+    as_sent = replay_rmse(recorded.applied, angle, env.dt, arm.reachable_fraction, arm.recruitment.threshold)
+    assert as_sent > fit.rmse_deg + 2.0

@@ -30,3 +30,8 @@ sensing:                    # between the arm and the controller (fesrl.plants.s
   bias_drift_deg_per_sqrt_s: 0.0  # random-walk bias of the angle (deg per sqrt(s))
   delay_s: 0.0              # time before a stimulation command acts (s)
   gain_drift_per_min: 0.0   # stimulation efficacy change per minute of an episode (fraction)
+stimulus:                   # the channel the recruitment curves above are stated on (fesrl.physiology.strength_duration)
+  current_min_ma: 10.0      # intensity 0 (mA, at pulse_width_us): the stimulator group's default range
+  current_max_ma: 40.0      # intensity 1 (mA)
+  pulse_width_us: 300.0     # us
+  chronaxie_us: 460.0       # motor axons' strength-duration time constant, 459 +/- 126 us (Mogyoros et al. 1996)

@@ -23,3 +23,4 @@ population:                                   # dotted path in the person: {low,
   sensing.bias_drift_deg_per_sqrt_s: {low: 0.0, high: 0.06}        # up to ~1.5 deg of drift in 10 min
   sensing.delay_s: {low: 0.0, high: 0.04}                          # 0-2 ticks of the 50 Hz hardware loop (s)
   sensing.gain_drift_per_min: {low: -0.02, high: 0.02}             # up to +-12% by the end of a 6-min test
+  stimulus.chronaxie_us: {low: 333.0, high: 585.0}                # 459 +/- 126 us (Mogyoros et al. 1996)

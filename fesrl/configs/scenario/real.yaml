@@ -6,6 +6,9 @@ defaults:
   - /schema/scenario@_here_: real
   - _self_
 name: real
+model: vertical              # the simulated scenario that models the person: its task, test trajectories, PID gains,
+                             # pre-training and identification; the plant is the stimulator's: a device (rehastim1|2,
+                             # or their emulators) or a simulated volunteer (stimulator=sim)
 env:                         # the model of the person (`person`, with its two identified values: strength and
                              # threshold) used for pre-training / PID tuning; with stimulator=sim, `person` is the
                              # simulated volunteer and the model is person=nominal

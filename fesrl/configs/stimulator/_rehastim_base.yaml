@@ -17,19 +17,16 @@ max_slew_per_s: 2.0          # safety gate: largest intensity change per s (null
 max_slew_ma_per_s: null      # safety gate: largest current change per s per channel (mA/s; null: none); the tighter
                              # of the two holds (2.0/s over the default 10-40 mA range is 60 mA/s)
 off_below: 0.02              # an intensity under this is off, 0 mA (docs/safety.md "Limits")
+modulation: current          # current | pulse_width (at current_max_ma) | charge (both): docs/device_model.md
 max_session_s: 1800.0        # stimulation time (s with any channel above 0 mA) after which stimulation ends
 deadman_s: 0.45              # stop stimulation when the control loop sent no update for this long (s), at most 1
 max_charge_per_phase_uc: 30.0  # per-channel ceiling on current_max_ma x pulse_width_us / 1000 (uC; docs/safety.md)
 allow_high_charge: false     # true: explicit override to set max_charge_per_phase_uc above 30 uC
 emulator:                    # `fesrl emulate`: the emulated person behind this device (fesrl.emulator.command.PersonConfig)
-  person: null               # null: the legacy person below; or a person preset (nominal, population) with its
-                             # recruitment over intensity (current_min_ma..current_max_ma at pulse_width_us) and
-                             # its sensing (IMU noise and drift, delay, efficacy drift; fesrl/emulator/person.py)
+  person: nominal            # a person preset (nominal, population): its arm, recruitment curves and sensing (IMU
+                             # noise and drift, delay, efficacy drift; fesrl/emulator/person.py), as in a simulated
+                             # session; the delivered pulses (mA, us) act on its own reference channel
+                             # (person.stimulus: 10-40 mA at 300 us), not on current_min_ma..current_max_ma above
   person_seed: 1000          # person=population: person.seed of `person=population person.seed=K` (the same person)
-  strength: 1.0              # legacy person (keep these four at their defaults with a preset person):
-                             # x the nominal person's reachable fraction (person.arm.reachable_fraction)
-  threshold_ma: 14.0         # motor threshold at 300 us (mA)
-  saturation_ma: 40.0        # full recruitment at 300 us (mA)
-  fatigue_rate: 1.0          # x the nominal person's Riener fatigue speed
   channel: 1                 # device channel on the biceps
   duration_s: null           # serve this long (s), or until SIGINT/SIGTERM

@@ -1,0 +1,147 @@
+"""The device model (``fesrl.stim.pulses``), the strength-duration mapping and the simulated stimulator: worked
+examples, and the safety properties over any input for every device and modulation."""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from fesrl.envs.scenarios import make_env
+from fesrl.envs.stimulation import SimulatedStimulator
+from fesrl.physiology.strength_duration import StimulusReference, equivalent_intensity
+from fesrl.stim.current import DEVICES, IDEAL, REHASTIM1, REHASTIM2, CurrentRange
+from fesrl.stim.pulses import MODULATIONS, stimulus_pulses
+
+RANGE = CurrentRange(10.0, 40.0, 300)
+FAST = settings(max_examples=300, deadline=None)
+any_float = st.floats(allow_nan=True, allow_infinity=True, width=64)
+
+
+def levels(device, modulation, current_range=RANGE, n=20001):
+    """The distinct non-zero (mA, us) pulses over a fine grid of intensities."""
+    grid = np.linspace(0.0, 1.0, n)
+    pulses = [stimulus_pulses([u], [current_range], device, modulation, 0.0) for u in grid]
+    return {(float(p.current_ma[0]), float(p.pulse_width_us[0])) for p in pulses} - {(0.0, 0.0)}
+
+
+def test_worked_examples_per_modulation():
+    def pulse(u, device, modulation):
+        p = stimulus_pulses([u], [RANGE], device, modulation, 0.02)
+        return float(p.current_ma[0]), float(p.pulse_width_us[0])
+
+    assert pulse(0.5, REHASTIM1, "current") == (24.0, 300.0)  # 25 mA rounded down to the 2 mA grid
+    assert pulse(0.5, REHASTIM2, "current") == (25.0, 300.0)
+    assert pulse(0.5, IDEAL, "current") == (25.0, 300.0)
+    assert pulse(0.5, REHASTIM1, "pulse_width") == (40.0, 187.0)  # 7.5 uC at 40 mA: 187.5 us, down to 187
+    assert pulse(0.5, IDEAL, "pulse_width") == (40.0, 187.5)
+    assert pulse(0.5, REHASTIM1, "charge") == (24.0, 312.0)  # 24 mA, and the width makes up the charge
+    assert pulse(0.01, REHASTIM1, "charge") == (0.0, 0.0)  # under off_below: off
+    assert pulse(1.0, REHASTIM1, "pulse_width") == (40.0, 300.0)
+
+
+def test_resolution_of_each_modulation():
+    # RehaStim 1 over 10-40 mA: 16 currents (15 steps); pulse width at 40 mA over 75-300 us: 226 widths.
+    assert len(levels(REHASTIM1, "current")) == 16
+    assert len(levels(REHASTIM2, "current")) == 31
+    assert len(levels(REHASTIM1, "pulse_width")) == 226
+    assert len(levels(REHASTIM1, "charge")) > 226  # both move: finer still
+
+
+@pytest.mark.parametrize("modulation", MODULATIONS)
+@pytest.mark.parametrize("name", list(DEVICES))
+@FAST
+@given(values=st.lists(any_float, min_size=2, max_size=2), off_below=st.floats(0.0, 0.5))
+def test_limits_hold_for_any_input(name, modulation, values, off_below):
+    device = DEVICES[name]
+    ranges = [RANGE, CurrentRange(4.0, 21.0, 450)]
+    pulses = stimulus_pulses(values, ranges, device, modulation, off_below)
+    for value, current_range, current, width in zip(values, ranges, pulses.current_ma, pulses.pulse_width_us,
+                                                     strict=True):  # fmt: skip
+        off = not (math.isfinite(value) and value > 0 and value >= off_below)
+        if off:
+            assert (current, width) == (0.0, 0.0)
+            continue
+        assert 0.0 <= current <= current_range.current_max_ma
+        assert current * width <= current_range.current_max_ma * current_range.pulse_width_us + 1e-6  # charge
+        asked = current_range.current_min_ma + min(value, 1.0) * (current_range.current_max_ma
+                                                                 - current_range.current_min_ma)  # fmt: skip
+        assert current * width <= asked * current_range.pulse_width_us + 1e-6  # never more than asked
+        if current > 0:
+            assert device.min_pulse_width_us <= width <= device.max_pulse_width_us
+        if device.current_step_ma:
+            assert current % device.current_step_ma == 0
+        if device.pulse_width_step_us:
+            assert width % device.pulse_width_step_us == 0
+
+
+@pytest.mark.parametrize("modulation", MODULATIONS)
+@pytest.mark.parametrize("name", list(DEVICES))
+def test_charge_never_falls_as_intensity_rises(name, modulation):
+    grid = np.linspace(0.02, 1.0, 2000)
+    charges = [float(stimulus_pulses([u], [RANGE], DEVICES[name], modulation, 0.02).charge_uc[0]) for u in grid]
+    assert all(b >= a - 1e-12 for a, b in itertools.pairwise(charges))
+    assert charges[-1] == pytest.approx(RANGE.max_charge_uc)
+
+
+def test_strength_duration_follows_lapicque_and_weiss():
+    reference = StimulusReference(10.0, 40.0, 300.0, chronaxie_us=400.0)
+    # At the reference width the map is the linear one.
+    assert equivalent_intensity(25.0, 300.0, reference) == pytest.approx(0.5)
+    assert equivalent_intensity(10.0, 300.0, reference) == pytest.approx(0.0)
+    # Lapicque: at the chronaxie the threshold current is twice the rheobase (a very long pulse's threshold).
+    rheobase = 7.0
+    long_pulse = equivalent_intensity(rheobase, 1e9, reference)
+    assert equivalent_intensity(2 * rheobase, 400.0, reference) == pytest.approx(long_pulse, rel=1e-5)
+    # At equal charge a shorter, higher pulse is the stronger one (Weiss: the threshold charge grows with width).
+    assert equivalent_intensity(40.0, 150.0, reference) > equivalent_intensity(20.0, 300.0, reference)
+    assert equivalent_intensity(0.0, 300.0, reference) < 0.0  # off recruits nothing
+
+
+def test_the_ideal_device_on_the_reference_is_the_identity():
+    reference = StimulusReference()
+    ideal = SimulatedStimulator("ideal", "current", [RANGE], reference, 0.02)
+    assert ideal.is_identity
+    applied = np.array([0.37])
+    assert ideal.deliver(applied)[0] is applied
+    other = SimulatedStimulator("ideal", "current", [CurrentRange(16.0, 36.0, 300)], reference, 0.02)
+    drive, pulses = other.deliver(np.array([0.5]))
+    assert pulses is not None and pulses.current_ma.tolist() == [26.0]
+    assert drive == pytest.approx([(26.0 - 10.0) / 30.0])  # 26 mA on the person's 10-40 mA reference
+
+
+def test_the_env_delivers_the_device_models_pulses():
+    env = make_env("vertical", device="rehastim1", modulation="charge")
+    env.reset(seed=0, options={"trajectory": "ramp"})
+    for u in (0.0, 0.33, 0.5, 0.011):
+        *_, info = env.step(np.array([u], dtype=np.float32))
+        expected = stimulus_pulses([info["stimulation_applied"][0]], [RANGE], REHASTIM1, "charge", 0.02)
+        assert info["current_ma"].tolist() == expected.current_ma.tolist()
+        assert info["pulse_width_us"].tolist() == expected.pulse_width_us.tolist()
+    ideal = make_env("vertical")
+    ideal.reset(seed=0)
+    assert ideal.step(np.array([0.5]))[4]["current_ma"] is None  # ideal: the plant gets the gate's intensity
+
+
+def test_quantisation_moves_the_arm():
+    """2 mA steps are coarse: at an intensity between two steps the arm settles lower on RehaStim 1 than on the
+    ideal device (the current is rounded down)."""
+    angles = {}
+    for device in ("ideal", "rehastim1"):
+        env = make_env(device=device, scenario="vertical", fatigue=None)
+        env.reset(seed=0, options={"trajectory": "ramp"})
+        for _ in range(40):
+            obs, *_ = env.step(np.array([0.43], dtype=np.float32))  # 22.9 mA: 22 mA on the 2 mA grid
+        angles[device] = float(obs[0])
+    assert angles["rehastim1"] < angles["ideal"] - 0.5
+
+
+def test_unknown_device_and_modulation_are_refused():
+    with pytest.raises(ValueError, match=r"stimulator\.device='rehastim3'"):
+        SimulatedStimulator("rehastim3", "current", [RANGE], StimulusReference(), 0.02)
+    with pytest.raises(ValueError, match="modulation='frequency'"):
+        stimulus_pulses([0.5], [RANGE], REHASTIM1, "frequency")
