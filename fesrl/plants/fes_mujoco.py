@@ -92,6 +92,11 @@ class FesMujocoPlant:
         self.stimulated_muscles = tuple(name for group in channel_muscles for name in group)
         self.muscle_names = tuple(mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, i) for i in range(model.nu))
         self._stimulated_ids = actuator_ids(model, self.stimulated_muscles)
+        ids = np.asarray(self._stimulated_ids)
+        contiguous = ids.size > 0 and np.array_equal(ids, np.arange(ids[0], ids[0] + ids.size))
+        self._ctrl_index: slice | np.ndarray = slice(int(ids[0]), int(ids[0]) + ids.size) if contiguous else ids
+        """Where the stimulated muscles' controls are in ``data.ctrl``: a slice when they are contiguous (a view
+        write, the hot path's cheapest)."""
         self._channel_of_muscle = np.array([c for c, group in enumerate(channel_muscles) for _ in group])
         n_ch, n_stim = len(channel_names), len(self.stimulated_muscles)
         curves = physiology.recruitment
@@ -161,12 +166,12 @@ class FesMujocoPlant:
         force_scale = self._fraction * fitness
         spans, mean_weights = self._spans(n_steps, tau)
         if len(spans) == 1:
-            self.data.ctrl[self._stimulated_ids] = force_scale * self._mean_activation
+            self.data.ctrl[self._ctrl_index] = force_scale * self._mean_activation
             mujoco.mj_step(self.model, self.data, nstep=n_steps)
         else:  # the exact mean activation of each span, all at once: target + (start - target) * weight
             controls = force_scale * (target + np.multiply.outer(mean_weights, start - target))
             for steps, control in zip(spans, controls, strict=True):
-                self.data.ctrl[self._stimulated_ids] = control
+                self.data.ctrl[self._ctrl_index] = control
                 mujoco.mj_step(self.model, self.data, nstep=steps)
         self.time_s += n_steps * self._timestep_s
         return self._measurement(new_fitness)
