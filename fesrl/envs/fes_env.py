@@ -3,9 +3,9 @@
 Each step: the requested stimulation passes the safety gate (``fesrl.stim.limits``), the device model turns it into
 the pulses a stimulator delivers and the intensity of the person's curves they equal (``fesrl.envs.stimulation``;
 on hardware the driver runs the same device model), the plant holds it for one control period, and the task turns
-the measurement into the observation ``[measured..., target]`` (float32, physical units) and the reward. The reward of a step compares the measurement *after* the step with the target the
-controller was given *before* it (in the observation it acted on), so a hindsight copy with
-``target[t] := measured[t+1]`` has zero tracking error.
+the measurement into the observation ``[measured..., target]`` (float32, physical units) and the reward. The
+reward of a step compares the measurement *after* the step with the target the controller was given *before* it (in
+the observation it acted on), so a hindsight copy with ``target[t] := measured[t+1]`` has zero tracking error.
 """
 
 from __future__ import annotations

@@ -15,7 +15,7 @@ from pathlib import Path
 def timing(record: dict | None) -> str:
     if not record:
         return "-"
-    keys = ("ticks", "overruns", "late_max_ms", "angle_age_max_ms", "grace_uses")
+    keys = ("ticks", "overruns", "jitter_max_ms", "angle_age_max_ms", "angle_grace_uses")
     values = [record.get(k) for k in keys]
     return ", ".join("?" if v is None else (f"{v:.1f}" if isinstance(v, float) else str(v)) for v in values)
 
@@ -40,7 +40,7 @@ def row(folder: Path) -> str:
 
 
 if __name__ == "__main__":
-    print("| session | result | `ramp` / `square_70_20` RMSE (deg) | last fine-tuning episode: ticks, overruns, late max "
+    print("| session | result | `ramp` / `square_70_20` RMSE (deg) | last fine-tuning episode: ticks, overruns, jitter max "
           "ms, oldest angle ms, grace uses | last test episode: same | emulator late (times, longest) | viewer "
           "messages | stop |")
     print("|---|---|---|---|---|---|---|---|")
