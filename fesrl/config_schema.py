@@ -351,7 +351,7 @@ class StimulatorConfig:
     """Largest intensity change per s, or null."""
     off_below: float = number(0.02, low=0.0, high=0.5)
     """An intensity under this is off (0 mA), in [0, 0.5]: ``fesrl.stim.limits.OFF_BELOW``."""
-    modulation: str = choice("current", "current", "pulse_width", "charge")
+    modulation: str = choice("charge", "current", "pulse_width", "charge")
     """What the intensity modulates: the current, the pulse width at a fixed current, or both
     (``fesrl.stim.pulses``)."""
 

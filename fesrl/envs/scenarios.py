@@ -142,7 +142,7 @@ def make_env(
     error_scale: float = 2.0,
     stimulation_change_weight: float = 2.0,
     device: str = "ideal",
-    modulation: str = "current",
+    modulation: str = "charge",
     current_range: Sequence[float] | None = None,
     **person_overrides: Any,
 ) -> FesEnv:
@@ -165,7 +165,8 @@ def make_env(
             default (``scenario.env.stimulation_change_weight``; a test keeps the two equal), 0 the paper's.
         device: the device model between the gate and the person: ``ideal`` (any current and pulse width),
             ``rehastim1`` or ``rehastim2`` (their current and pulse-width steps; ``fesrl.envs.stimulation``).
-        modulation: what the intensity modulates: ``current``, ``pulse_width`` or ``charge``.
+        modulation: what the intensity modulates: ``current``, ``pulse_width`` or ``charge`` (the default, as on
+            hardware; on the ideal device it is the same as ``current``).
         current_range: ``(current_min_ma, current_max_ma, pulse_width_us)`` of every channel; ``None`` (or a
             ``None`` entry): the person's reference channel's (``person.stimulus``).
         person_overrides: single person values on top of ``person`` (``with_overrides``: ``fatigue``,

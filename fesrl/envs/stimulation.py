@@ -56,8 +56,9 @@ class SimulatedStimulator:
             == (reference.current_min_ma, reference.current_max_ma, reference.pulse_width_us)
             for c in self.current_ranges
         )
-        self.is_identity = self.device is IDEAL and self.modulation == "current" and on_reference
-        """The ideal device on the reference channel: the person gets the gate's intensity itself (no pulses)."""
+        self.is_identity = self.device is IDEAL and self.modulation in ("current", "charge") and on_reference
+        """The ideal device on the reference channel: the person gets the gate's intensity itself (no pulses; with
+        any current, charge modulation is current modulation)."""
 
     @property
     def name(self) -> str:

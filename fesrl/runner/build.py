@@ -35,7 +35,7 @@ def env_kwargs(cfg: DictConfig) -> dict[str, Any]:
     env["max_intensity"] = float(cfg.stimulator.max_intensity)
     env["max_slew_per_s"] = cfg.stimulator.max_slew_per_s
     env["off_below"] = float(cfg.stimulator.off_below)
-    env["modulation"] = str(cfg.stimulator.get("modulation", "current"))
+    env["modulation"] = str(cfg.stimulator.get("modulation", "charge"))
     if "device" in cfg.stimulator:  # stimulator=sim: the device model and the channels' range
         env["device"] = simulated_device(cfg)
         s = cfg.stimulator

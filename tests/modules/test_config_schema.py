@@ -101,7 +101,7 @@ def test_a_wrong_type_or_an_unknown_key_fails_while_composing() -> None:
     (["controller=pid", "scenario=cycling"], {"controller.shipped_gains.kp": 0.002992,
                                               "controller.derivative_filter_s": 0.1}),
     (["controller=pid", "scenario=cycling", "profile=paper_exact"], {"controller.shipped_gains.kp": 0.10472}),
-    (["controller=pid", "scenario=real"], {"controller.shipped_gains.kp": 0.009934,
+    (["controller=pid", "scenario=real"], {"controller.shipped_gains.kp": 0.0078,
                                            "controller.derivative_filter_s": 0.0}),
     (["scenario=cycling", "controller.agent.her=true"], {"controller.agent.her": True}),  # the command line wins
 ])  # fmt: skip

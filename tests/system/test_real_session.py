@@ -21,6 +21,8 @@ import numpy as np
 import pytest
 
 from fesrl.logging.mcap_read import read_episode
+from fesrl.stim.current import DEVICES, CurrentRange
+from fesrl.stim.pulses import stimulus_pulses
 
 pytestmark = pytest.mark.slow  # whole real-time sessions over ptys: 20-110 s each
 
@@ -171,8 +173,12 @@ def test_a_whole_session_calibrates_identifies_finetunes_and_evaluates(protocol,
     calibration = read_episode(run_dir / "episodes" / "staircase.mcap")
     assert calibration.complete and calibration.current_ma is not None
     assert calibration.current_ma.max() > 0  # the staircase really stimulated, in mA
-    on = calibration.current_ma > 0  # what was delivered: the channel's pulse width while on, 0 while off
-    assert calibration.pulse_width_us is not None and set(calibration.pulse_width_us[on]) == {300.0}
+    on = calibration.current_ma > 0  # what was delivered: the device model's pulses (the default, charge), 0 off
+    model = [stimulus_pulses(u, [CurrentRange(16.0, 36.0, 300)], DEVICES[protocol], "charge", 0.02)
+             for u in calibration.applied]  # fmt: skip
+    assert calibration.current_ma[:, 0].tolist() == [float(p.current_ma[0]) for p in model]
+    assert calibration.pulse_width_us is not None
+    assert calibration.pulse_width_us[:, 0].tolist() == [float(p.pulse_width_us[0]) for p in model]
     assert set(calibration.pulse_width_us[~on]) <= {0.0}
     assert len(calibration.sensor_time_s) > 0 and calibration.sensor_time_s[-1] > 0  # the IMUs' raw readings
     assert {"upper_qw", "forearm_qw"} <= set(calibration.sensor)
@@ -302,9 +308,9 @@ def test_a_simulated_session_runs_the_same_recipe_on_a_drawn_person_without_devi
     fit = metrics["identification"]
     assert fit["rmse_deg"] < fit["initial_rmse_deg"]  # the fitted nominal model replays the drawn person better
     calibration = read_episode(run_dir / "episodes" / "staircase.mcap")  # through the hardware default device model:
-    assert calibration.complete  # RehaStim 1, 10-40 mA at 300 us; levels 0.1-0.6 rounded down to its 2 mA grid
-    assert set(np.unique(calibration.current_ma)) == {0.0, 12.0, 16.0, 18.0, 22.0, 24.0, 28.0}
-    assert set(np.unique(calibration.pulse_width_us)) == {0.0, 300.0}
+    assert calibration.complete  # RehaStim 1, 10-40 mA at 300 us, charge: levels 0.1-0.6 rounded down to its 2 mA
+    assert set(np.unique(calibration.current_ma)) == {0.0, 12.0, 16.0, 18.0, 22.0, 24.0, 28.0}  # grid, the width
+    assert set(np.unique(calibration.pulse_width_us)) == {0.0, 300.0, 312.0, 316.0, 325.0}  # making up the charge
     progress = json.loads((run_dir / "session.json").read_text())
     assert progress["identification"] and progress["prepared"] and progress["evaluated"]
     assert not progress["imu_alignment"]  # no IMUs to calibrate

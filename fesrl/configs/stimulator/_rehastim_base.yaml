@@ -17,7 +17,8 @@ max_slew_per_s: 2.0          # safety gate: largest intensity change per s (null
 max_slew_ma_per_s: null      # safety gate: largest current change per s per channel (mA/s; null: none); the tighter
                              # of the two holds (2.0/s over the default 10-40 mA range is 60 mA/s)
 off_below: 0.02              # an intensity under this is off, 0 mA (docs/safety.md "Limits")
-modulation: current          # current | pulse_width (at current_max_ma) | charge (both): docs/device_model.md
+modulation: charge           # current | pulse_width (at current_max_ma) | charge (both): the finest steps, and the
+                             # best-measured on both devices (docs/device_model.md)
 max_session_s: 1800.0        # stimulation time (s with any channel above 0 mA) after which stimulation ends
 deadman_s: 0.45              # stop stimulation when the control loop sent no update for this long (s), at most 1
 max_charge_per_phase_uc: 30.0  # per-channel ceiling on current_max_ma x pulse_width_us / 1000 (uC; docs/safety.md)

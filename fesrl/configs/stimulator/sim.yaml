@@ -7,7 +7,7 @@ defaults:
   - _self_
 name: sim
 device: null          # ideal | rehastim1 | rehastim2; null: ideal in the simulated scenarios, rehastim1 with scenario=real
-modulation: current   # current | pulse_width | charge
+modulation: charge    # current | pulse_width | charge: the hardware default (on the ideal device charge is current)
 current_min_ma: null  # every channel's range (mA, mA, us); null: the person's reference channel (person.stimulus,
 current_max_ma: null  # 10-40 mA at 300 us for the presets)
 pulse_width_us: null

@@ -1,4 +1,5 @@
 # Shipped gains: CMA-ES tuned on person=nominal with fatigue on by `fesrl run controller=pid scenario=horizontal seed=0`
-# (the default tuning budget, from fesrl.control.pid_tuning.START_GAINS), rounded to 4 digits; the README gives their test
-# RMSEs. fesrl.control.pid.shipped_gains reads this file for the Python API.
-shipped_gains: {kp: 0.006384, ki: 0.0596, kd: 0.002009}
+# (the default tuning budget, from fesrl.control.pid_tuning.START_GAINS; re-tuned for the plant's 20 ms activation
+# spans), rounded to 4 digits; the README gives their test RMSEs. fesrl.control.pid.shipped_gains reads this file for
+# the Python API.
+shipped_gains: {kp: 0.005359, ki: 0.0535, kd: 0.001982}
