@@ -9,9 +9,16 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
-from fesrl.config_schema import Range
+from fesrl.config_schema import Range, RehaStimConfig
 
 _POSITIVE = Range(low=0.0, low_open=True)
+
+
+def drives_device(cfg: DictConfig) -> bool:
+    """Whether ``cfg``'s stimulator group is a device driver (a RehaStim or its emulator, on a port), not a simulated
+    stimulator (``stimulator=sim``, a device model): decided by the group's schema, not by its name."""
+    kind = OmegaConf.get_type(cfg.stimulator)
+    return isinstance(kind, type) and issubclass(kind, RehaStimConfig)
 
 
 class ConfigError(ValueError):

@@ -17,10 +17,11 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
+from fesrl.config import drives_device
 from fesrl.logging.run_record import write_json_atomic
 from fesrl.plants.arm import ArmPlant
 from fesrl.plants.hardware import AngleSample, HardwareError, HardwarePlant, UnconfirmedStop, first_line
-from fesrl.runner.build import drives_device, model_scenario
+from fesrl.runner.build import model_scenario
 from fesrl.runner.hardware_config import stimulator_settings
 from fesrl.session.console import OperatorConsole
 from fesrl.session.imu_check import calibration_problem

@@ -111,7 +111,7 @@ def main() -> None:
     for scenario, r in results.items():
         print(
             f"{scenario:<22}{r['realtime_factor']:>12.0f}{r['target_realtime_factor']:>8.0f}"
-            f"{r['overhead_vs_mujoco']:>10.2f}{TARGET_OVERHEAD:>8.1f}{r['mujoco_realtime_factor']:>11.0f}"
+            f"{r['overhead_vs_mujoco']:>10.2f}{TARGET_OVERHEAD:>8.2f}{r['mujoco_realtime_factor']:>11.0f}"
         )
     args.out.write_text(json.dumps(results, indent=2) + "\n")
     print(f"wrote {args.out}")

@@ -10,6 +10,7 @@ from collections.abc import Iterator
 from omegaconf import DictConfig
 
 from fesrl import live
+from fesrl.config import drives_device
 from fesrl.live.server import LOOPBACK_HOSTS, LiveView
 
 LAYOUT = "docs/foxglove/fesrl_layout.json"
@@ -27,7 +28,7 @@ def status_line_enabled(cfg: DictConfig) -> bool:
     wanted = cfg.live.status_line
     if wanted is not None:
         return bool(wanted)
-    return cfg.scenario.name == "real" and "port" in cfg.stimulator and sys.stdout.isatty()
+    return cfg.scenario.name == "real" and drives_device(cfg) and sys.stdout.isatty()
 
 
 @contextlib.contextmanager

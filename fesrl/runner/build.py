@@ -21,12 +21,6 @@ def model_scenario(cfg: DictConfig) -> str:
     return str(cfg.scenario.get("model") or cfg.scenario.name)
 
 
-def drives_device(cfg: DictConfig) -> bool:
-    """Whether ``cfg``'s stimulator group is a device driver (a port to open: a RehaStim or its emulator), not a
-    simulated stimulator (``stimulator=sim``, which has a device model instead)."""
-    return "port" in cfg.stimulator
-
-
 def env_kwargs(cfg: DictConfig) -> dict[str, Any]:
     """Keyword arguments of ``make_env`` from the scenario, person and stimulator groups."""
     env = OmegaConf.to_container(cfg.scenario.env, resolve=True)

@@ -9,10 +9,10 @@ from typing import Any
 import yaml
 from omegaconf import DictConfig, OmegaConf
 
-from fesrl.config import ConfigError, NothingToDo, check_common
+from fesrl.config import ConfigError, NothingToDo, check_common, drives_device
 from fesrl.envs.fes_env import check_control_period
 from fesrl.envs.scenarios import physics_timestep_s
-from fesrl.runner.build import check_checkpoint, drives_device, model_scenario, sac_config
+from fesrl.runner.build import check_checkpoint, model_scenario, sac_config
 from fesrl.runner.controllers import controller_kind
 from fesrl.runner.evaluation import evaluation_trajectories
 from fesrl.runner.hardware_config import check_real, check_simulated_stimulator

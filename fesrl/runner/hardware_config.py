@@ -9,10 +9,9 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
-from fesrl.config import ConfigError
+from fesrl.config import ConfigError, drives_device
 from fesrl.envs.identification import StaircaseSchedule
 from fesrl.plants.hardware import whole_ticks
-from fesrl.runner.build import drives_device
 from fesrl.stim.limits import StimulationLimits
 
 HARDWARE_STIMULATORS = ("rehastim1", "rehastim2")

@@ -19,7 +19,7 @@ from typing import Any
 
 from omegaconf import DictConfig
 
-from fesrl.config import ConfigError
+from fesrl.config import ConfigError, drives_device
 from fesrl.plants.hardware import HardwareError, UnconfirmedStop, first_line
 from fesrl.runner.hardware_config import with_ranges
 from fesrl.session.console import OperatorConsole, Stage
@@ -42,7 +42,7 @@ def device_record(cfg: DictConfig, stimulator: Any = None) -> dict[str, Any]:
     """The stimulator of the session: name, port, protocol and what the driver reports of its firmware."""
     name = str(cfg.stimulator.name)
     record: dict[str, Any] = {"name": name, "protocol": PROTOCOLS.get(name, "simulated")}
-    if "port" not in cfg.stimulator:  # a simulated stimulator: its device model
+    if not drives_device(cfg):  # a simulated stimulator: its device model
         from fesrl.runner.build import simulated_device
 
         record["device_model"] = simulated_device(cfg)

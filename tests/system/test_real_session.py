@@ -308,9 +308,12 @@ def test_a_simulated_session_runs_the_same_recipe_on_a_drawn_person_without_devi
     fit = metrics["identification"]
     assert fit["rmse_deg"] < fit["initial_rmse_deg"]  # the fitted nominal model replays the drawn person better
     calibration = read_episode(run_dir / "episodes" / "staircase.mcap")  # through the hardware default device model:
-    assert calibration.complete  # RehaStim 1, 10-40 mA at 300 us, charge: levels 0.1-0.6 rounded down to its 2 mA
-    assert set(np.unique(calibration.current_ma)) == {0.0, 12.0, 16.0, 18.0, 22.0, 24.0, 28.0}  # grid, the width
-    assert set(np.unique(calibration.pulse_width_us)) == {0.0, 300.0, 312.0, 316.0, 325.0}  # making up the charge
+    assert calibration.complete  # RehaStim 1, charge, on the person's 10-40 mA at 300 us: levels 0.2, 0.35, 0.3 are
+    assert set(np.unique(calibration.current_ma)) == {0.0, 16.0, 20.0, 18.0}  # 16, 20.5 and 19 mA rounded down to
+    assert set(np.unique(calibration.pulse_width_us)) == {0.0, 300.0, 307.0, 316.0}  # its 2 mA grid, the width
+    model = [stimulus_pulses(u, [CurrentRange(10.0, 40.0, 300)], DEVICES["rehastim1"], "charge", 0.02)
+             for u in calibration.applied]  # making up the charge, as the device model says  # fmt: skip
+    assert calibration.pulse_width_us[:, 0].tolist() == [float(p.pulse_width_us[0]) for p in model]
     progress = json.loads((run_dir / "session.json").read_text())
     assert progress["identification"] and progress["prepared"] and progress["evaluated"]
     assert not progress["imu_alignment"]  # no IMUs to calibrate

@@ -167,6 +167,10 @@ def test_sigterm_in_a_real_session_stops_stimulation_first_then_ends_like_the_re
     emulator = Emulator(protocol)
     try:
         proc, run_dir = stimulating_eval(protocol, emulator, tmp_path)
+        deadline = time.monotonic() + 30  # the PID may switch the channel off by itself (an overshoot under
+        while not (emulator.events and emulator.events[-1][0] == "on"):  # off_below): signal while it stimulates
+            assert time.monotonic() < deadline, emulator.lines[-5:]
+            time.sleep(0.005)
         sent = time.monotonic()
         proc.send_signal(signal.SIGTERM)
         stopped = emulator.wait_for("off", sent, timeout_s=5)
