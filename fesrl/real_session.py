@@ -78,14 +78,14 @@ def session_device(plant: Any) -> dict[str, Any]:
     """``make_env`` keyword arguments of the session's device model: the device, the modulation and the channel's
     range, the one the driver was opened on (the measured thresholds), or a simulated volunteer's; the model of
     the person (pre-training, PID tuning, identification) stimulates through the same."""
-    from fesrl.stim.current import DEVICES
+    from fesrl.stim.current import device_name
 
     driver = getattr(plant, "stimulator", None)
     if driver is None:
         model = plant.device_model
         device, modulation, ranges = model.name, model.modulation, model.current_ranges
     else:
-        device = next(name for name, limits in DEVICES.items() if limits is driver.device)
+        device = device_name(driver.device)
         modulation, ranges = driver.modulation, driver.current_ranges
     first = ranges[0]  # the real scenario has one channel
     return {"device": device, "modulation": modulation,

@@ -15,7 +15,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from fesrl.physiology.strength_duration import StimulusReference, equivalent_intensity
-from fesrl.stim.current import DEVICES, IDEAL, CurrentRange
+from fesrl.stim.current import DEVICES, IDEAL, CurrentRange, device_name
 from fesrl.stim.pulses import ChannelGrid, Pulses, check_modulation
 
 
@@ -62,7 +62,7 @@ class SimulatedStimulator:
 
     @property
     def name(self) -> str:
-        return next(name for name, device in DEVICES.items() if device is self.device)
+        return device_name(self.device)
 
     def deliver(self, applied: np.ndarray) -> tuple[np.ndarray, Pulses | None]:
         """``(intensity of the person's curves, pulses delivered)`` for the gate's ``applied`` intensities;

@@ -63,6 +63,11 @@ DEVICES = {"ideal": IDEAL, "rehastim1": REHASTIM1, "rehastim2": REHASTIM2}
 """The device models by name (``stimulator.device`` of ``stimulator=sim``; the drivers' own names)."""
 
 
+def device_name(device: DeviceCurrentLimits) -> str:
+    """The name of ``device`` in ``DEVICES`` (``ideal``, ``rehastim1``, ``rehastim2``)."""
+    return next(name for name, known in DEVICES.items() if known is device)
+
+
 @dataclass(frozen=True)
 class CurrentRange:
     """One channel's current range, measured on the volunteer.
