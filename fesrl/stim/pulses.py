@@ -8,9 +8,9 @@ pulse_width_us``; an intensity ``u`` in ``[off_below, 1]`` asks for ``q = q_min 
 modulation says how the device makes it (``docs/device_model.md``):
 
 - ``current``: the current ``current_min_ma + u * (current_max_ma - current_min_ma)`` rounded *down* to the device's
-  current step, at the range's pulse width (RehaStim 1 at 10-40 mA: 15 levels);
+  current step, at the range's pulse width (RehaStim 1 at 10-40 mA: 16 currents);
 - ``pulse_width``: the current fixed at ``current_max_ma`` (on the device's grid), the pulse width ``q / current``
-  rounded down to the device's pulse-width step (1 us: 10-40 mA at 300 us gives 75-300 us, 225 levels);
+  rounded down to the device's pulse-width step (1 us: 10-40 mA at 300 us gives 75-300 us, 226 widths);
 - ``charge``: the current as ``current`` gives it, the pulse width ``q / current`` rounded down: the finest
   charge steps (current and pulse width both move).
 
