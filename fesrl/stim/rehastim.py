@@ -1,12 +1,12 @@
 """RehaStim 1 and RehaStim 2 drivers over pyserial: acks with timeouts, keep-alive, and a stop on every exit path.
 
-Every ``set_intensity`` goes through the ``SafetyGate`` (clamp, NaN to 0, slew) and then the channel's current
-range (the device model, ``fesrl.stim.pulses.stimulus_pulses``) before any byte is written. Every command's answer is awaited for
-``timeout_s``; a missing answer, a rejection, a device fault or a serial error raises a ``StimulatorError`` subclass
-with a one-line message, after the driver has tried to send a stop. ``close()`` (and leaving the ``with`` block)
-always sends a stop. RehaStim 1 has no device watchdog: if this process dies, only the host can stop it, so wrap the
-session in ``stop_on_signals``. RehaStim 2 stops by itself 1.2 s after the last packet; a background thread sends
-``Watchdog`` packets while stimulating.
+Every ``set_intensity`` goes through the ``SafetyGate`` (clamp, NaN to 0, slew) and then the channel's current range
+(the device model, ``fesrl.stim.pulses.stimulus_pulses``) before any byte is written. Every command's answer is
+awaited for ``timeout_s``; a missing answer, a rejection, a device fault or a serial error raises a
+``StimulatorError`` subclass with a one-line message, after the driver has tried to send a stop. ``close()`` (and
+leaving the ``with`` block) always sends a stop. RehaStim 1 has no device watchdog: if this process dies, only the
+host can stop it, so wrap the session in ``stop_on_signals``. RehaStim 2 stops by itself 1.2 s after the last
+packet; a background thread sends ``Watchdog`` packets while stimulating.
 
 Example::
 
