@@ -7,7 +7,8 @@
 # The emulated person is the nominal one (stimulator.emulator.person=nominal): its recruitment starts at 10 mA at
 # 300 us and grows linearly up to 40 mA (its reference channel, person.stimulus); the script marks the first visible
 # contraction at 12 mA and tolerates the configured ceiling (40 mA): range 12-36 mA.
-# PROTOCOL=rehastim2 for the RehaStim 2; MOTOR_MA / TOLERATED_MA to mark elsewhere. Default rests (session.rest_s=120)
+# PROTOCOL=rehastim2 for the RehaStim 2; MOTOR_MA / TOLERATED_MA to mark elsewhere; EMULATOR_OVERRIDES for `fesrl
+# emulate` (e.g. "stimulator.emulator.person=population stimulator.emulator.person_seed=1001"). Default rests (session.rest_s=120)
 # make a full session about 15 min longer than the ~20 min of stimulation and learning.
 set -u
 cd "$(dirname "$0")/../.."
@@ -16,7 +17,8 @@ RUN_DIR=${1:-outputs/realtime_sessions/default_$(date +%Y-%m-%d_%H-%M-%S)_${PROT
 shift || true
 PY=${PYTHON:-python}
 LOG=$(mktemp)
-"$PY" -m fesrl.cli emulate "stimulator=$PROTOCOL" > "$LOG" 2>&1 &
+# shellcheck disable=SC2086  # separate words
+"$PY" -m fesrl.cli emulate "stimulator=$PROTOCOL" ${EMULATOR_OVERRIDES:-} > "$LOG" 2>&1 &
 EMULATOR=$!
 stop_emulator() { kill "$EMULATOR" 2>/dev/null; wait "$EMULATOR" 2>/dev/null; mkdir -p "$RUN_DIR"; mv "$LOG" "$RUN_DIR/emulator.log"; }
 trap stop_emulator EXIT
@@ -33,7 +35,7 @@ OVERRIDES=$(grep '^overrides: ' "$LOG" | head -n 1 | cut -d' ' -f2-)
   session.subject.id=EMU01 session.subject.arm=right session.subject.operator=script \
   "session.subject.electrode_type='self-adhesive hydrogel'" "session.subject.electrode_size='50x50 mm'" \
   "session.subject.placement='biceps: motor point and distal third'" \
-  "session.subject.notes='fesrl emulate nominal person'" "hydra.run.dir=$RUN_DIR" "$@"
+  "session.subject.notes='fesrl emulate ${EMULATOR_OVERRIDES:-nominal person}'" "hydra.run.dir=$RUN_DIR" "$@"
 STATUS=$?
 echo "run_default.sh: session exit code $STATUS; outputs in $RUN_DIR"
 exit $STATUS
