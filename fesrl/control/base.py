@@ -15,7 +15,9 @@ class Transition:
 
     Attributes:
         obs: observation before the step, ``[measured..., target]`` in physical units, shape ``(obs_dim,)``.
-        action: stimulation actually applied after the safety gate, normalised [0, 1], shape ``(channels,)``.
+        action: stimulation actually delivered, normalised [0, 1], shape ``(channels,)``: after the safety gate and
+            the device model (``info["stimulation_delivered"]``, ``fesrl.stim.pulses.delivered_intensity``), what the
+            GRU, the replay and the critic of a learner read.
         reward: reward of the step.
         next_obs: observation after the step.
         terminated: the episode ended by a terminal state (never, in the FES tasks so far).

@@ -101,14 +101,19 @@ class FlatTransitions(NamedTuple):
     next_masks: np.ndarray
 
 
-def hindsight_targets(episode: Episode, spec: TaskSpec) -> tuple[np.ndarray, np.ndarray]:
-    """Relabelled ``target[t] = tracked(s[t+1])`` and ``next_target[t] = tracked(s[t+2])`` (last one held).
+def hindsight_targets(episode: Episode, spec: TaskSpec, offset_steps: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """Relabelled ``target[t] = tracked(s[t+k])`` and ``next_target[t] = tracked(s[t+1+k])`` for ``k =
+    offset_steps`` (1: the state reached), the last reached value held past the episode's end.
 
     Returns:
         Two float32 arrays of shape ``(T,)``.
     """
-    reached = episode.obs[1:, spec.tracked_index].astype(np.float32)
-    return reached, np.append(reached[1:], reached[-1])
+    if offset_steps < 1:
+        raise ValueError(f"offset_steps must be >= 1, got {offset_steps}")
+    tracked = episode.obs[:, spec.tracked_index].astype(np.float32)
+    steps = episode.num_steps
+    ahead = np.minimum(np.arange(steps) + offset_steps, steps)
+    return tracked[ahead], tracked[np.minimum(ahead + 1, steps)]
 
 
 def flatten_episodes(
@@ -117,6 +122,7 @@ def flatten_episodes(
     spec: TaskSpec,
     her: bool,
     action_mask: ActionMask | None = None,
+    her_offset_steps: int = 1,
 ) -> FlatTransitions:
     """Real transitions of every episode, then (if ``her``) one hindsight copy of each.
 
@@ -125,6 +131,7 @@ def flatten_episodes(
         reps: per episode, the representation of every observation, ``(T_i + 1, rep_dim)``.
         spec: the task (indices and the reward).
         her: add hindsight copies.
+        her_offset_steps: the copies' target is the value reached this many steps ahead (``hindsight_targets``).
         action_mask: the agent's action pattern (masks of ones without one); a hindsight copy keeps its step's
             masks, which depend on the measurement only.
 
@@ -159,7 +166,7 @@ def flatten_episodes(
         )
     if her:
         for real, episode in zip(list(parts), episodes, strict=True):
-            reached, next_reached = hindsight_targets(episode, spec)
+            reached, next_reached = hindsight_targets(episode, spec, her_offset_steps)
             previous = np.concatenate([np.zeros_like(episode.actions[:1]), episode.actions[:-1]])
             reward = reward_terms(episode.obs[1:, spec.tracked_index], reached, episode.actions, spec, previous)
             reward = reward["total"]
@@ -239,7 +246,8 @@ def build_flat_buffer(
     her: bool,
     error_input: bool = False,
     action_mask: ActionMask | None = None,
+    her_offset_steps: int = 1,
 ) -> FlatBuffer:
     """Re-encode ``episodes`` with ``encode`` and build the temporary buffer (with hindsight copies if ``her``)."""
-    flat = flatten_episodes(episodes, encode(episodes), scaler.spec, her, action_mask)
+    flat = flatten_episodes(episodes, encode(episodes), scaler.spec, her, action_mask, her_offset_steps)
     return FlatBuffer(flat, scaler, error_input)

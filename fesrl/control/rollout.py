@@ -82,7 +82,8 @@ def run_episode(
             if on_step is not None:
                 on_step(float(reward), info)
             applied = np.asarray(info["stimulation_applied"], dtype=np.float64)
-            controller.observe(Transition(obs, applied, float(reward), next_obs, terminated, truncated))
+            delivered = np.asarray(info.get("stimulation_delivered", applied), dtype=np.float64)
+            controller.observe(Transition(obs, delivered, float(reward), next_obs, terminated, truncated))
             times.append(info["time_s"])
             measured.append(float(info["measured"][task.tracked_index]))
             targets.append(float(next_obs[task.target_index]))

@@ -230,6 +230,15 @@ class SACUpdateConfig:
     """Entropy the temperature tunes towards; ``-channels`` (Haarnoja et al. 2018)."""
     autotune: bool = True
     """Learn the temperature; if False, ``alpha = exp(log_alpha)`` stays at its initial value."""
+    smooth_temporal: float = 0.0
+    """CAPS temporal weight (Mysore et al. 2021, "Regularizing action policies for smooth control with reinforcement
+    learning"): the actor's loss adds it times the mean distance between its mean actions at ``obs`` and ``next_obs``;
+    0: off (the paper's SAC)."""
+    smooth_spatial: float = 0.0
+    """CAPS spatial weight: the mean distance between its mean actions at ``obs`` and at ``obs`` plus Gaussian noise
+    of ``smooth_sigma``; 0: off."""
+    smooth_sigma: float = 0.05
+    """Standard deviation of the spatial term's input noise, in the networks' normalised input units."""
 
 
 def polyak_update(online: nn.Module, target: nn.Module, tau: float) -> None:
@@ -237,6 +246,31 @@ def polyak_update(online: nn.Module, target: nn.Module, tau: float) -> None:
     with torch.no_grad():
         for p_target, p in zip(target.parameters(), online.parameters(), strict=True):
             p_target.lerp_(p, tau)
+
+
+def smoothness_loss(
+    actor: SigmoidGaussianActor, batch: SACBatch, config: SACUpdateConfig, generator: torch.Generator | None = None
+) -> torch.Tensor | None:
+    """CAPS's temporal and spatial terms (``SACUpdateConfig.smooth_*``) on the actor's mean action (sigmoid(mu),
+    masked as the critics see it), or None when both weights are 0: mean Euclidean distances over the batch."""
+    if config.smooth_temporal <= 0.0 and config.smooth_spatial <= 0.0:
+        return None
+    now = actor.deterministic(batch.obs)
+    if batch.masks is not None:
+        now = now * batch.masks
+    loss = now.new_zeros(())
+    if config.smooth_temporal > 0.0:
+        after = actor.deterministic(batch.next_obs)
+        if batch.next_masks is not None:
+            after = after * batch.next_masks
+        loss = loss + config.smooth_temporal * (now - after).norm(dim=-1).mean()
+    if config.smooth_spatial > 0.0:
+        noise = torch.randn(batch.obs.shape, generator=generator, dtype=batch.obs.dtype) * config.smooth_sigma
+        near = actor.deterministic(batch.obs + noise)
+        if batch.masks is not None:
+            near = near * batch.masks
+        loss = loss + config.smooth_spatial * (now - near).norm(dim=-1).mean()
+    return loss
 
 
 def sac_update(
@@ -286,6 +320,9 @@ def sac_update(
         actions = actions * batch.masks
     q_pi = torch.min(nets.qf1(batch.obs, actions), nets.qf2(batch.obs, actions))
     actor_loss = (alpha * log_prob - q_pi).mean()
+    smoothness = smoothness_loss(nets.actor, batch, config, generator)
+    if smoothness is not None:
+        actor_loss = actor_loss + smoothness
     optimisers.actor.zero_grad(set_to_none=True)
     actor_loss.backward()
     optimisers.actor.step()

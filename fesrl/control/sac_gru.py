@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -59,13 +60,19 @@ class SACGRUAgent:
             self.nets = SACNets.build(rep_dim + goal_dim, channels, config.hidden_sizes, config.initial_alpha)
         self.optimisers = SACOptimisers.build(self.nets, config.lr, config.alpha_lr)
         target_entropy = channels * config.target_entropy_per_channel
-        self.update_config = SACUpdateConfig(config.gamma, config.tau, target_entropy=target_entropy)
+        self.update_config = SACUpdateConfig(
+            config.gamma, config.tau, target_entropy=target_entropy, smooth_temporal=config.smooth_temporal,
+            smooth_spatial=config.smooth_spatial, smooth_sigma=config.smooth_sigma,
+        )  # fmt: skip
         self.action_mask = None
         if config.action_pattern is not None:
             self.action_mask = action_mask(config.action_pattern, task, channels, config.action_pattern_lookahead_s)
         self.replay = EpisodeReplay(config.buffer_capacity_steps)
         self.episodes_done = 0
         self.updates_done = 0
+        self._warned_unobserved = False
+        self.acting_only = False
+        """Loaded to act (``load(..., acting_only=True)``): no replay, episodes are not stored, no learning."""
         self._start_episode(None)
 
     # ----- interaction phase -------------------------------------------------------------------------------------
@@ -77,6 +84,7 @@ class SACGRUAgent:
         self._terminated: list[bool] = []
         self._hidden = self.state_rep.initial_hidden() if self.state_rep else None
         self._pending: tuple[torch.Tensor, torch.Tensor] | None = None  # (features s[t], action a[t]) to commit
+        self._pending_observed = True  # False while _pending holds the asked action: no observe() came yet
 
     def _check_obs(self, obs: np.ndarray) -> np.ndarray:
         obs = np.asarray(obs, dtype=np.float32)
@@ -85,7 +93,7 @@ class SACGRUAgent:
         return obs
 
     def _close_episode(self) -> None:
-        if self._actions:
+        if self._actions and not self.acting_only:
             self.replay.add(
                 Episode(
                     obs=np.stack(self._obs),
@@ -107,6 +115,8 @@ class SACGRUAgent:
         features = torch.from_numpy(self.scaler.features(obs))
         if self.state_rep is not None:
             if self._pending is not None:
+                if not self._pending_observed:
+                    self._warn_unobserved()
                 self._hidden = self.state_rep.advance(self._hidden, *self._pending)
             rep = self.state_rep.represent(self._hidden, features)
             if self.config.observation_input:
@@ -137,11 +147,20 @@ class SACGRUAgent:
                     action = self.nets.actor.deterministic(policy_input)[0]
         if self.action_mask is not None:
             action = action * torch.from_numpy(self.action_mask(obs))
-        self._pending = (features, action)
+        self._pending, self._pending_observed = (features, action), False
         return action.numpy().astype(np.float64).clip(0.0, 1.0)
 
+    def _warn_unobserved(self) -> None:
+        """A loop that acts without ``observe``: the GRU reads the intensity asked, not the one delivered."""
+        if not self._warned_unobserved:
+            self._warned_unobserved = True
+            warnings.warn("SACGRUAgent.act() again without observe(): the GRU reads the intensity it asked for; pass "
+                          "the delivered one, observe(Transition(obs, info['stimulation_delivered'], ...))",
+                          stacklevel=4)  # fmt: skip
+
     def observe(self, transition: Transition) -> None:
-        """Store the step; the *applied* action (after the safety gate) is what the GRU reads next."""
+        """Store the step; its action, the intensity *delivered* (after the safety gate and the device model), is what
+        the GRU reads next and what the replay and the critic learn from."""
         if not self._obs:
             self._obs.append(self._check_obs(transition.obs))
         action = np.clip(np.asarray(transition.action, dtype=np.float32).reshape(self.channels), 0.0, 1.0)
@@ -150,7 +169,7 @@ class SACGRUAgent:
         self._terminated.append(bool(transition.terminated))
         self._obs.append(self._check_obs(transition.next_obs))
         features = torch.from_numpy(self.scaler.features(self._obs[-2]))
-        self._pending = (features, torch.from_numpy(action))
+        self._pending, self._pending_observed = (features, torch.from_numpy(action)), True
         if transition.terminated or transition.truncated:
             self._close_episode()
 
@@ -171,6 +190,8 @@ class SACGRUAgent:
         Uses finished episodes only (an episode ends on ``terminated``/``truncated`` or at the next ``reset``).
         The SAC updates are skipped while the temporary buffer holds fewer than ``batch_size`` transitions.
         """
+        if self.acting_only:
+            raise RuntimeError("this agent was loaded to act (acting_only=True): it has no replay to learn from")
         episodes = self.replay.episodes
         if not episodes:
             return {}
@@ -182,7 +203,8 @@ class SACGRUAgent:
                 episodes, c.gru_epochs, c.gru_bptt_steps, c.gru_batch_episodes, self.torch_rng,
                 episodes_per_epoch=c.gru_episodes_per_epoch,
             )  # fmt: skip
-        buffer = build_flat_buffer(episodes, self._encode, self.scaler, c.her, c.error_input, self.action_mask)
+        buffer = build_flat_buffer(episodes, self._encode, self.scaler, c.her, c.error_input, self.action_mask,
+                                   her_offset_steps=c.her_offset_steps)  # fmt: skip
         metrics["charts/buffer_transitions"] = float(len(buffer))
         if len(buffer) >= self.config.batch_size and self.config.updates_per_episode > 0:
             update_start = time.perf_counter()
@@ -230,12 +252,16 @@ class SACGRUAgent:
 
     def save(self, path: Path) -> None:
         """Write the checkpoint to ``path`` atomically (temporary file in the same folder, then ``os.replace``)."""
+        if self.acting_only:
+            raise RuntimeError("this agent was loaded to act (acting_only=True): saving it would drop its replay")
         path = Path(path)
         write_atomic(path, lambda f: torch.save(self.state_dict(), f))
 
     @classmethod
-    def load(cls, path: Path, expected_task: TaskSpec, expected_channels: int) -> SACGRUAgent:
-        """Resume an agent saved by :meth:`save`.
+    def load(cls, path: Path, expected_task: TaskSpec, expected_channels: int,
+             acting_only: bool = False) -> SACGRUAgent:  # fmt: skip
+        """Resume an agent saved by :meth:`save`; ``acting_only``: to act only (an evaluation), without reading the
+        replay buffer, and never storing an episode (``acting_only``).
 
         Raises:
             CheckpointError: the file is missing or broken, or was written for another task or channel count.
@@ -243,17 +269,19 @@ class SACGRUAgent:
         config, state = checked_checkpoint(path, expected_task, expected_channels)
         agent = cls(expected_task, expected_channels, config)
         try:
-            agent._load_state(state)
+            agent._load_state(state, acting_only)
         except (KeyError, TypeError, ValueError, RuntimeError) as exc:
             raise CheckpointError(f"checkpoint {path} is broken: {type(exc).__name__}: {exc}") from exc
         return agent
 
-    def _load_state(self, state: dict[str, object]) -> None:
+    def _load_state(self, state: dict[str, object], acting_only: bool = False) -> None:
         self.nets.load_state_dict(state["nets"])  # type: ignore[arg-type]
         self.optimisers.load_state_dict(state["optimisers"])  # type: ignore[arg-type]
         if self.state_rep is not None:
             self.state_rep.load_state_dict(state["state_rep"])  # type: ignore[arg-type]
-        self.replay.load_state_dict(state["replay"])  # type: ignore[arg-type]
+        self.acting_only = acting_only
+        if not acting_only:
+            self.replay.load_state_dict(state["replay"])  # type: ignore[arg-type]
         rng = state["rng"]
         self.rng.bit_generator.state = rng["numpy"]  # type: ignore[index]
         self.torch_rng.set_state(rng["torch"])  # type: ignore[index]

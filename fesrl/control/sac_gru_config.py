@@ -44,6 +44,16 @@ class SACGRUConfig:
     """Episodes per GRU minibatch."""
     her: bool = True
     """Add a hindsight copy of every transition (target := tracked value reached)."""
+    her_offset_steps: int = 1
+    """The hindsight copy of step ``t`` targets the tracked value reached at step ``t + her_offset_steps`` (held at
+    the episode's end): 1, the state the step reached (the paper: its error is 0, only the stimulation cost is
+    left); more, a target a few steps ahead of the one reached, so that the copy keeps an informative error."""
+    smooth_temporal: float = 0.0
+    """CAPS temporal smoothness weight on the actor (``fesrl.control.sac.SACUpdateConfig``); 0: off."""
+    smooth_spatial: float = 0.0
+    """CAPS spatial smoothness weight on the actor; 0: off."""
+    smooth_sigma: float = 0.05
+    """CAPS spatial term's input noise (normalised input units)."""
     use_gru: bool = True
     """False: the ``sac_mlp`` ablation, the networks see the normalised raw observation."""
     observation_input: bool = False
@@ -78,10 +88,15 @@ class SACGRUConfig:
             if self.action_pattern not in ACTION_PATTERNS:
                 raise ValueError(f"unknown action_pattern {self.action_pattern!r}; choose one of "
                                  f"{', '.join(ACTION_PATTERNS)} or null")  # fmt: skip
-        positive = ("batch_size", "buffer_capacity_steps", "gru_hidden", "gru_bptt_steps", "gru_batch_episodes")
+        positive = ("batch_size", "buffer_capacity_steps", "gru_hidden", "gru_bptt_steps", "gru_batch_episodes",
+                    "her_offset_steps")  # fmt: skip
         for name in positive:
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+        for name in ("smooth_temporal", "smooth_spatial", "smooth_sigma"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int | float) or not np.isfinite(value) or value < 0:
+                raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
         if not np.isfinite(self.target_entropy_per_channel):
             raise ValueError(f"target_entropy_per_channel must be finite, got {self.target_entropy_per_channel}")
         if self.gru_episodes_per_epoch is not None and self.gru_episodes_per_epoch <= 0:

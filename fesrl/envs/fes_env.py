@@ -152,7 +152,9 @@ class FesEnv(gym.Env):
             measurement = self._sensed(measurement)
         zero = np.zeros(len(self.channel_names))
         target = float(self._targets[0])
-        return self._observation(measurement, target), self._info(measurement, zero, zero, None, target)
+        info = self._info(measurement, zero, zero, None, target)
+        info["stimulation_delivered"] = zero
+        return self._observation(measurement, target), info
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         requested = numeric_request(action, len(self.channel_names))  # parsed once: for the gate and for the log
@@ -170,6 +172,11 @@ class FesEnv(gym.Env):
             measurement.current_ma, measurement.pulse_width_us = pulses.current_ma, pulses.pulse_width_us
         if measurement.applied is not None:  # hardware: what the device delivered, after the driver's limits
             applied = np.asarray(measurement.applied, dtype=np.float64)
+        delivered = applied  # the delivered pulses as an intensity of the channels' ranges: what a learner reads
+        if pulses is not None:
+            delivered = self.stimulator.delivered_intensity(pulses)
+        elif measurement.delivered is not None:
+            delivered = np.asarray(measurement.delivered, dtype=np.float64)
         self._step_index += 1
         self.time_s = self._step_index * self.dt
         self._steps_left -= 1
@@ -183,6 +190,7 @@ class FesEnv(gym.Env):
         truncated = self._steps_left <= 0
         logged = np.full(len(applied), np.nan) if requested is None else requested  # NaN: the action was not numeric
         info = self._info(measurement, logged, applied, terms, target)
+        info["stimulation_delivered"] = delivered
         return obs, float(terms["total"]), False, truncated, info
 
     def close(self) -> None:

@@ -64,6 +64,11 @@ class SimulatedStimulator:
     def name(self) -> str:
         return device_name(self.device)
 
+    def delivered_intensity(self, pulses: Pulses) -> np.ndarray:
+        """The delivered pulses as a normalised intensity of the channels' ranges
+        (``fesrl.stim.pulses.delivered_intensity``)."""
+        return self._grid.delivered_intensity(pulses)
+
     def deliver(self, applied: np.ndarray) -> tuple[np.ndarray, Pulses | None]:
         """``(intensity of the person's curves, pulses delivered)`` for the gate's ``applied`` intensities;
         the pulses are ``None`` for the identity (``is_identity``)."""

@@ -27,6 +27,8 @@ class Measurement:
         applied: hardware only: the normalised intensity each channel delivered (after the driver's limits; what the
             env logs as applied), ``(channels,)``; ``None`` in simulation (the gate's output is what was applied).
         pulse_width_us: hardware only: the pulse width each channel delivered (us, 0 where off), ``(channels,)``.
+        delivered: hardware only: the delivered pulses as a normalised intensity of each channel's range
+            (``fesrl.stim.pulses.delivered_intensity``), ``(channels,)``.
     """
 
     time_s: float
@@ -38,6 +40,7 @@ class Measurement:
     sensor_raw: dict[str, float] = field(default_factory=dict)
     applied: np.ndarray | None = None
     pulse_width_us: np.ndarray | None = None
+    delivered: np.ndarray | None = None
 
 
 class Plant(Protocol):

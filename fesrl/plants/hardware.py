@@ -80,6 +80,10 @@ class StimulatorDevice(Protocol):
     def pulse_widths_us(self) -> np.ndarray:
         """The pulse width each channel last delivered (us, 0 where off)."""
 
+    @property
+    def delivered_intensity(self) -> np.ndarray:
+        """The pulses last delivered as a normalised intensity of each channel's range."""
+
     def set_intensity(self, intensity: np.ndarray, dt_s: float | None = None) -> np.ndarray:
         """Deliver normalised intensities per channel (gated for ``dt_s`` s since the previous command); returns the
         current delivered per channel in mA."""
@@ -172,6 +176,7 @@ class HardwarePlant:
         self.current_ma = np.zeros(len(self.channel_names))
         self.applied = np.zeros(len(self.channel_names))
         self.pulse_width_us = np.zeros(len(self.channel_names))
+        self.delivered = np.zeros(len(self.channel_names))
         self.sample: AngleSample | None = None
         self.max_sample_age_seen_s = 0.0
         """The oldest sample a tick has found since the last reset (before any grace), in s: how close the loop came
@@ -209,6 +214,7 @@ class HardwarePlant:
             self.current_ma = np.asarray(sent, dtype=np.float64)
             self.applied = np.asarray(self.stimulator.intensity, dtype=np.float64)
             self.pulse_width_us = np.asarray(self.stimulator.pulse_widths_us, dtype=np.float64)
+            self.delivered = np.asarray(self.stimulator.delivered_intensity, dtype=np.float64)
             late_s = self.clock.wait()
             self._check_operator()
             previous, self.sample = self.sample, self._fresh_sample(late_s)
@@ -263,6 +269,7 @@ class HardwarePlant:
             self.current_ma = np.zeros(len(self.channel_names))
             self.applied = np.zeros(len(self.channel_names))
             self.pulse_width_us = np.zeros(len(self.channel_names))
+            self.delivered = np.zeros(len(self.channel_names))
             self.collector.release()
 
     def _guarded(self, call, *args):  # type: ignore[no-untyped-def]
@@ -345,6 +352,7 @@ class HardwarePlant:
             sensor_raw=dict(self.sample.raw),
             applied=self.applied.copy(),
             pulse_width_us=self.pulse_width_us.copy(),
+            delivered=self.delivered.copy(),
         )
 
     def timing(self) -> JitterStats:

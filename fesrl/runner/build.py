@@ -142,13 +142,15 @@ def new_sac(cfg: DictConfig, env: FesEnv) -> Any:
     return SACGRUAgent(env.task, len(env.channel_names), sac_config(cfg))
 
 
-def load_sac(path: Path, env: FesEnv) -> Any:
-    """A trained agent from a checkpoint, checked against the env's task and channel count."""
+def load_sac(path: Path, env: FesEnv, acting_only: bool = False) -> Any:
+    """A trained agent from a checkpoint, checked against the env's task and channel count; ``acting_only``: for an
+    evaluation (no replay read, no episode stored: ``SACGRUAgent.load``)."""
     from fesrl.control.sac_checkpoint import CheckpointError
     from fesrl.control.sac_gru import SACGRUAgent
 
     try:
-        return SACGRUAgent.load(path, expected_task=env.task, expected_channels=len(env.channel_names))
+        return SACGRUAgent.load(path, expected_task=env.task, expected_channels=len(env.channel_names),
+                                acting_only=acting_only)  # fmt: skip
     except CheckpointError as error:
         raise ConfigError(f"controller.checkpoint={path}: {str(error).splitlines()[0]}") from None
 
@@ -183,4 +185,4 @@ def trained_pid(run_dir: Path, env: FesEnv, scenario: str) -> PidController:
 def trained_sac(run_dir: Path, env: FesEnv, scenario: str) -> Any:
     """The agent a training left in ``run_dir`` (``checkpoints/latest.pt``), checked against ``env``."""
     del scenario  # the checkpoint is checked against the env's task
-    return load_sac(run_dir / "checkpoints" / "latest.pt", env)
+    return load_sac(run_dir / "checkpoints" / "latest.pt", env, acting_only=True)

@@ -71,7 +71,7 @@ def _check_pid(cfg: DictConfig) -> None:
 def _build_sac(cfg: DictConfig, env: FesEnv) -> Controller:
     path = require_file(cfg, "controller.checkpoint", optional=False)
     assert path is not None
-    return load_sac(path, env)
+    return load_sac(path, env, acting_only=True)
 
 
 KINDS: dict[str, ControllerKind] = {

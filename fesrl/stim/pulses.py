@@ -132,6 +132,33 @@ class ChannelGrid:
         live = on & (current > 0) & (pulse_width > 0)
         return Pulses(np.where(live, current, 0.0), np.where(live, pulse_width, 0.0))
 
+    def delivered_intensity(self, pulses: Pulses) -> np.ndarray:
+        """``delivered_intensity`` for these channels (float64, shape ``(channels,)``)."""
+        return charge_intensity(pulses, self._lo, self._lo + self._span, self._width)
+
+
+def charge_intensity(pulses: Pulses, current_min_ma: np.ndarray, current_max_ma: np.ndarray,
+                     pulse_width_us: np.ndarray) -> np.ndarray:
+    """The normalised intensity whose asked charge the pulses deliver: ``(q - q_min) / (q_max - q_min)`` with
+    ``q = current x pulse width`` (mA x us) and the range's ``q_min``, ``q_max``, in [0, 1]; 0 where a channel is
+    off."""
+    q_min, q_max = current_min_ma * pulse_width_us, current_max_ma * pulse_width_us
+    charge = pulses.current_ma * pulses.pulse_width_us
+    span = np.where(q_max > q_min, q_max - q_min, 1.0)
+    return np.where(charge > 0, np.clip((charge - q_min) / span, 0.0, 1.0), 0.0)
+
+
+def delivered_intensity(pulses: Pulses, current_ranges: Sequence[CurrentRange]) -> np.ndarray:
+    """What the device delivered, as a normalised intensity of each channel's range (shape ``(channels,)``): the
+    intensity whose asked charge (module docstring) the delivered pulses carry, so that rounding down, the floor and
+    the off rule show. An ideal device under ``current`` or ``charge`` modulation delivers the intensity asked; 0 for
+    a channel that is off and for one at its floor ``current_min_ma``. What a learner is trained on
+    (``Transition.action``)."""
+    lo = np.array([c.current_min_ma for c in current_ranges], dtype=np.float64)
+    hi = np.array([c.current_max_ma for c in current_ranges], dtype=np.float64)
+    width = np.array([c.pulse_width_us for c in current_ranges], dtype=np.float64)
+    return charge_intensity(pulses, lo, hi, width)
+
 def intensity_to_current_ma(
     intensity: object, current_ranges: Sequence[CurrentRange], device: DeviceCurrentLimits, off_below: float = 0.0
 ) -> np.ndarray:

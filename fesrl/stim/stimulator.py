@@ -48,7 +48,7 @@ from fesrl.stim.errors import (
     one_line,
 )
 from fesrl.stim.limits import StimulationLimits, clamp_intensity
-from fesrl.stim.pulses import check_modulation, stimulus_pulses
+from fesrl.stim.pulses import Pulses, check_modulation, delivered_intensity, stimulus_pulses
 from fesrl.stim.serial_port import open_serial
 
 _log = logging.getLogger(__name__)
@@ -269,6 +269,13 @@ class Stimulator(ABC):
     def pulse_widths_us(self) -> np.ndarray:
         """The pulse width each channel last delivered (us; 0 where its current is 0), shape ``(channels,)``."""
         return np.where(self._currents > 0, self._widths, 0).astype(np.int64)
+
+    @property
+    def delivered_intensity(self) -> np.ndarray:
+        """The pulses last delivered as a normalised intensity of each channel's range, shape ``(channels,)``
+        (``fesrl.stim.pulses.delivered_intensity``: the device's steps, floor and off rule show); zeros when stopped."""
+        pulses = Pulses(self._currents.astype(np.float64), self.pulse_widths_us.astype(np.float64))
+        return delivered_intensity(pulses, self.current_ranges)
 
     @property
     def stimulated_s(self) -> float:

@@ -15,7 +15,7 @@ from fesrl.envs.scenarios import make_env
 from fesrl.envs.stimulation import SimulatedStimulator
 from fesrl.physiology.strength_duration import StimulusReference, equivalent_intensity
 from fesrl.stim.current import DEVICES, IDEAL, REHASTIM1, REHASTIM2, CurrentRange
-from fesrl.stim.pulses import MODULATIONS, stimulus_pulses
+from fesrl.stim.pulses import MODULATIONS, delivered_intensity, stimulus_pulses
 
 RANGE = CurrentRange(10.0, 40.0, 300)
 FAST = settings(max_examples=300, deadline=None)
@@ -125,6 +125,66 @@ def test_the_env_delivers_the_device_models_pulses():
     ideal = make_env("vertical")
     ideal.reset(seed=0)
     assert ideal.step(np.array([0.5]))[4]["current_ma"] is None  # ideal: the plant gets the gate's intensity
+
+
+def test_delivered_intensity_is_what_the_pulses_carry():
+    def delivered(u, device, modulation):
+        return float(delivered_intensity(stimulus_pulses([u], [RANGE], device, modulation, 0.02), [RANGE])[0])
+
+    for modulation in ("current", "charge"):  # the ideal device delivers what is asked
+        assert delivered(0.37, IDEAL, modulation) == pytest.approx(0.37)
+    assert delivered(0.37, IDEAL, "pulse_width") == pytest.approx(0.37)
+    assert delivered(0.5, REHASTIM1, "current") == pytest.approx((24.0 - 10.0) / 30.0)  # 25 mA down to 24
+    assert delivered(0.5, REHASTIM1, "charge") == pytest.approx((24.0 * 312.0 / 300.0 - 10.0) / 30.0)
+    assert delivered(0.03, REHASTIM1, "current") == 0.0  # 10.9 mA: the floor, 10 mA
+    assert delivered(0.01, REHASTIM1, "charge") == 0.0  # under off_below: off
+
+
+@pytest.mark.parametrize("modulation", MODULATIONS)
+@pytest.mark.parametrize("name", list(DEVICES))
+@FAST
+@given(value=any_float, off_below=st.floats(0.0, 0.5))
+def test_delivered_intensity_never_exceeds_the_ask(name, modulation, value, off_below):
+    ranges = [CurrentRange(12.0, 36.0, 300)]
+    pulses = stimulus_pulses([value], ranges, DEVICES[name], modulation, off_below)
+    got = float(delivered_intensity(pulses, ranges)[0])
+    asked = min(value, 1.0) if math.isfinite(value) and value >= off_below and value > 0 else 0.0
+    assert 0.0 <= got <= asked + 1e-9  # rounding is always down, off is 0
+
+
+def test_the_env_reports_the_delivered_intensity():
+    env = make_env("vertical", device="rehastim1", modulation="current")
+    env.reset(seed=0, options={"trajectory": "ramp"})
+    *_, info = env.step(np.array([0.5], dtype=np.float32))
+    assert info["stimulation_applied"] == pytest.approx([0.5])
+    assert info["stimulation_delivered"] == pytest.approx([(24.0 - 10.0) / 30.0])
+    ideal = make_env("vertical")
+    ideal.reset(seed=0)
+    *_, info = ideal.step(np.array([0.5]))
+    assert info["stimulation_delivered"] is info["stimulation_applied"]  # the identity: delivered as applied
+
+
+def test_a_learner_observes_the_delivered_intensity():
+    from fesrl.control.rollout import run_episode
+
+    class Recorder:
+        def __init__(self):
+            self.observed = []
+
+        def reset(self, obs):
+            pass
+
+        def act(self, obs, explore=False):
+            return np.array([0.5])
+
+        def observe(self, transition):
+            self.observed.append(float(transition.action[0]))
+
+    env = make_env("vertical", device="rehastim1", modulation="current")
+    recorder = Recorder()
+    result = run_episode(env, recorder, seed=0, options={"trajectory": "ramp"})
+    assert result.stimulation[-1] == pytest.approx([0.5])  # the gate's output, as logged
+    assert recorder.observed[-1] == pytest.approx((24.0 - 10.0) / 30.0)  # 24 mA delivered
 
 
 def test_quantisation_moves_the_arm():

@@ -57,6 +57,10 @@ class Stimulator:
     def pulse_widths_us(self) -> np.ndarray:
         return np.where(self.intensity > 0, 300, 0)
 
+    @property
+    def delivered_intensity(self) -> np.ndarray:
+        return self.intensity
+
     def set_intensity(self, intensity: np.ndarray, dt_s: float | None = None) -> np.ndarray:
         if self.fail:
             raise OSError("port vanished\nsecond line")

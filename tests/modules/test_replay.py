@@ -158,3 +158,24 @@ def test_error_feature_of_hindsight_rows_uses_the_relabelled_target() -> None:
     np.testing.assert_allclose(buffer.obs[hindsight, -1].numpy(), expected_hindsight, rtol=1e-5, atol=1e-6)
     np.testing.assert_allclose(buffer.obs[:, -2].numpy(), scaler.target_norm(t.targets))
     assert buffer.obs.shape[1] == scaler.feature_dim + 2 == buffer.next_obs.shape[1]
+
+
+def test_hindsight_offset_targets_a_value_reached_later_and_keeps_an_error() -> None:
+    spec = arm_task("vertical")
+    episode = random_episode(spec, 10, 1, seed=4)
+    scaler = ObservationScaler(spec)
+    reps = identity_reps(scaler, [episode])
+    one = flatten_episodes([episode], reps, spec, her=True)
+    default = flatten_episodes([episode], reps, spec, her=True, her_offset_steps=1)
+    np.testing.assert_array_equal(one.targets, default.targets)  # 1 is the next-state copy
+    three = flatten_episodes([episode], reps, spec, her=True, her_offset_steps=3)
+    her = slice(10, None)
+    tracked = episode.obs[:, spec.tracked_index]
+    expected = tracked[np.minimum(np.arange(10) + 3, 10)]
+    np.testing.assert_array_equal(three.targets[her], expected)
+    np.testing.assert_array_equal(three.next_targets[her], tracked[np.minimum(np.arange(10) + 4, 10)])
+    np.testing.assert_array_equal(three.next_targets[her][:-1], three.targets[her][1:])  # one relabelled trajectory
+    # the step reached s[t+1], not s[t+3]: the copy keeps a tracking error (rewards below the cost alone)
+    assert (three.rewards[her] < one.rewards[her] - 1e-6).sum() >= 7
+    with pytest.raises(ValueError, match="offset_steps"):
+        flatten_episodes([episode], reps, spec, her=True, her_offset_steps=0)

@@ -157,3 +157,40 @@ def test_masks_of_ones_change_nothing_and_masks_reach_the_critics() -> None:
     half = torch.ones(32, 3)
     half[:, 1] = 0.0
     assert not all(torch.equal(a, b) for a, b in zip(plain, updated(half), strict=True))
+
+
+def test_caps_smoothness_is_off_by_default_and_pulls_mean_actions_together() -> None:
+    from fesrl.control.sac import smoothness_loss
+
+    torch.manual_seed(0)
+    nets = SACNets.build(obs_dim=4, channels=2, hidden_sizes=(32, 32))
+    batch = make_batch(4, 2, 64, 1)
+    assert smoothness_loss(nets.actor, batch, SACUpdateConfig()) is None
+    temporal = SACUpdateConfig(smooth_temporal=1.0)
+    before = smoothness_loss(nets.actor, batch, temporal).item()
+    expected = (nets.actor.deterministic(batch.obs) - nets.actor.deterministic(batch.next_obs)).norm(dim=-1).mean()
+    assert before == pytest.approx(expected.item()) and before > 0
+    spatial = SACUpdateConfig(smooth_spatial=2.0, smooth_sigma=0.1)
+    assert smoothness_loss(nets.actor, batch, spatial, torch.Generator().manual_seed(0)).item() > 0
+    # gradient steps on the term alone shrink it
+    optimiser = torch.optim.Adam(nets.actor.parameters(), lr=1e-2)
+    for _ in range(50):
+        optimiser.zero_grad()
+        smoothness_loss(nets.actor, batch, temporal).backward()
+        optimiser.step()
+    assert smoothness_loss(nets.actor, batch, temporal).item() < 0.5 * before
+
+
+def test_caps_changes_the_actor_update_only_when_on() -> None:
+    def actor_after(config: SACUpdateConfig) -> list[torch.Tensor]:
+        torch.manual_seed(0)
+        nets = SACNets.build(obs_dim=3, channels=1, hidden_sizes=(16,))
+        optimisers = SACOptimisers.build(nets, lr=1e-3, alpha_lr=1e-3)
+        sac_update(nets, optimisers, make_batch(3, 1, 16, 0), config, torch.Generator().manual_seed(7))
+        return [p.detach().clone() for p in nets.actor.parameters()]
+
+    plain, zero, on = actor_after(SACUpdateConfig()), actor_after(SACUpdateConfig(smooth_temporal=0.0)), actor_after(
+        SACUpdateConfig(smooth_temporal=5.0)
+    )
+    assert all(torch.equal(a, b) for a, b in zip(plain, zero, strict=True))
+    assert not all(torch.equal(a, b) for a, b in zip(plain, on, strict=True))

@@ -360,3 +360,38 @@ def test_action_pattern_masks_acting_and_every_stored_transition() -> None:
         SACGRUAgent(SPEC, 1, config)
     with pytest.raises(ValueError, match="unknown action_pattern"):
         SACGRUAgent(spec, 6, dataclasses.replace(config, action_pattern="nosuch"))
+
+
+def test_acting_only_agent_reads_no_replay_and_stores_no_episode(tmp_path: Path) -> None:
+    agent = SACGRUAgent(SPEC, 1, TINY)
+    train(agent, 2)
+    path = tmp_path / "agent.pt"
+    agent.save(path)
+    acting = SACGRUAgent.load(path, SPEC, 1, acting_only=True)
+    assert_identical(agent, acting)
+    assert acting.replay.episodes == [] and acting.acting_only
+    plant = FatiguingPlant(np.random.default_rng(5), 30)
+    run_episode(acting, plant, explore=False)
+    run_episode(acting, plant, explore=False)
+    assert acting.replay.episodes == []
+    with pytest.raises(RuntimeError, match="loaded to act"):
+        acting.learn()
+    with pytest.raises(RuntimeError, match="loaded to act"):
+        acting.save(tmp_path / "other.pt")
+    # it acts as the full agent does on the same steps
+    full = SACGRUAgent.load(path, SPEC, 1)
+    assert run_episode(full, FatiguingPlant(np.random.default_rng(6), 30), explore=False) == run_episode(
+        acting, FatiguingPlant(np.random.default_rng(6), 30), explore=False
+    )
+
+
+def test_the_gru_reads_the_observed_action_and_acting_without_observing_warns() -> None:
+    obs = np.array([40.0, 0.0, 70.0], dtype=np.float32)
+    a, b = SACGRUAgent(SPEC, 1, TINY), SACGRUAgent(SPEC, 1, TINY)
+    for agent, delivered in ((a, 0.0), (b, 1.0)):
+        agent.reset(obs)
+        agent.act(obs)
+        agent.observe(Transition(obs, np.array([delivered]), 0.0, obs, False, False))
+    assert not np.array_equal(a.act(obs), b.act(obs))  # the same asked action, different delivered ones
+    with pytest.warns(UserWarning, match="without observe"):
+        a.act(obs)

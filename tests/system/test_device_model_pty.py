@@ -10,7 +10,7 @@ import pytest
 from fesrl.emulator.stimulator import PtyDeviceServer, ScienceMode1Device, ScienceMode2Device
 from fesrl.stim.current import DEVICES, CurrentRange
 from fesrl.stim.limits import StimulationLimits
-from fesrl.stim.pulses import MODULATIONS, stimulus_pulses
+from fesrl.stim.pulses import MODULATIONS, delivered_intensity, stimulus_pulses
 from fesrl.stim.rehastim import make_stimulator
 
 EMULATORS = {"rehastim1": ScienceMode1Device, "rehastim2": ScienceMode2Device}
@@ -35,6 +35,7 @@ def test_driver_emulator_and_device_model_agree(kind, modulation):
                 assert sent.tolist() == expected.current_ma.tolist()
                 assert stim.currents_ma.tolist() == expected.current_ma.tolist()
                 assert stim.pulse_widths_us.tolist() == expected.pulse_width_us.tolist()
+                assert stim.delivered_intensity.tolist() == delivered_intensity(expected, RANGES).tolist()
                 outputs = [server.output()[channel - 1] for channel in CHANNELS]
                 delivered = [(o.current_ma, o.pulse_width_us if o.active else 0) for o in outputs]
                 assert delivered == list(zip(expected.current_ma.astype(int).tolist(),
