@@ -73,20 +73,26 @@ def sigmoid_log_jacobian(u: torch.Tensor) -> torch.Tensor:
     return -F.softplus(-u) - F.softplus(u)
 
 
-def squashed_log_prob(u: torch.Tensor, mean: torch.Tensor, log_std: torch.Tensor) -> torch.Tensor:
+def squashed_log_prob(
+    u: torch.Tensor, mean: torch.Tensor, log_std: torch.Tensor, mask: torch.Tensor | None = None
+) -> torch.Tensor:
     """Log density of ``a = sigmoid(u)``, ``u ~ N(mean, exp(log_std)^2)`` per channel, summed over channels.
 
     Args:
         u: pre-squash values, shape ``(batch, channels)``.
         mean: Gaussian means, same shape.
         log_std: Gaussian log standard deviations, same shape.
+        mask: 1 where a channel is free, 0 where an action pattern zeroes it (its intensity, hence its density, does
+            not count); None: every channel counts.
 
     Returns:
         ``log p(a)`` with respect to Lebesgue measure on ``[0, 1]^channels``, shape ``(batch,)``.
     """
     z = (u - mean) * torch.exp(-log_std)
-    gaussian_log_prob = -0.5 * z.pow(2) - log_std - LOG_SQRT_2PI
-    return (gaussian_log_prob - sigmoid_log_jacobian(u)).sum(-1)
+    per_channel = -0.5 * z.pow(2) - log_std - LOG_SQRT_2PI - sigmoid_log_jacobian(u)
+    if mask is not None:
+        per_channel = per_channel * mask
+    return per_channel.sum(-1)
 
 
 class QNetwork(nn.Module):
@@ -118,12 +124,15 @@ class SigmoidGaussianActor(nn.Module):
         log_std = LOG_STD_MIN + 0.5 * (LOG_STD_MAX - LOG_STD_MIN) * (log_std + 1.0)
         return self.mean(features), log_std
 
-    def sample(self, obs: torch.Tensor, generator: torch.Generator | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+    def sample(
+        self, obs: torch.Tensor, generator: torch.Generator | None = None, mask: torch.Tensor | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         """Reparameterised sample and its log density.
 
         Args:
             obs: shape ``(batch, obs_dim)``.
             generator: source of the Gaussian noise.
+            mask: the free channels (``squashed_log_prob``); the action itself is not masked here.
 
         Returns:
             ``action`` in (0, 1), shape ``(batch, channels)``, and ``log_prob`` of that action under the squashed
@@ -132,7 +141,7 @@ class SigmoidGaussianActor(nn.Module):
         mean, log_std = self(obs)
         noise = torch.randn(mean.shape, generator=generator, dtype=mean.dtype)
         u = mean + log_std.exp() * noise
-        return torch.sigmoid(u), squashed_log_prob(u, mean, log_std)
+        return torch.sigmoid(u), squashed_log_prob(u, mean, log_std, mask)
 
     def deterministic(self, obs: torch.Tensor) -> torch.Tensor:
         """The squashed mean ``sigmoid(mu)``, shape ``(batch, channels)``."""
@@ -248,6 +257,16 @@ def polyak_update(online: nn.Module, target: nn.Module, tau: float) -> None:
             p_target.lerp_(p, tau)
 
 
+def free_channel_target(target_entropy: float, masks: torch.Tensor | None) -> float | torch.Tensor:
+    """The temperature's entropy target per sample: ``target_entropy`` (all channels) scaled to the channels an action
+    pattern leaves free, as the log-probabilities count only those; unchanged where every channel is free."""
+    if masks is None:
+        return target_entropy
+    channels = masks.shape[-1]
+    free = masks.sum(-1)
+    return torch.where(free == channels, torch.full_like(free, target_entropy), target_entropy * free / channels)
+
+
 def smoothness_loss(
     actor: SigmoidGaussianActor, batch: SACBatch, config: SACUpdateConfig, generator: torch.Generator | None = None
 ) -> torch.Tensor | None:
@@ -296,7 +315,7 @@ def sac_update(
     alpha = nets.log_alpha.exp().detach()
 
     with torch.no_grad():
-        next_actions, next_log_prob = nets.actor.sample(batch.next_obs, generator)
+        next_actions, next_log_prob = nets.actor.sample(batch.next_obs, generator, batch.next_masks)
         if batch.next_masks is not None:
             next_actions = next_actions * batch.next_masks
         next_q = torch.min(nets.qf1_target(batch.next_obs, next_actions), nets.qf2_target(batch.next_obs, next_actions))
@@ -315,7 +334,7 @@ def sac_update(
     # the update) and would linger until the next critic step.
     nets.qf1.requires_grad_(False)
     nets.qf2.requires_grad_(False)
-    actions, log_prob = nets.actor.sample(batch.obs, generator)
+    actions, log_prob = nets.actor.sample(batch.obs, generator, batch.masks)
     if batch.masks is not None:
         actions = actions * batch.masks
     q_pi = torch.min(nets.qf1(batch.obs, actions), nets.qf2(batch.obs, actions))
@@ -330,7 +349,8 @@ def sac_update(
     nets.qf2.requires_grad_(True)
 
     # Important: detach log_prob, the temperature loss must not move the actor.
-    alpha_loss = -(nets.log_alpha * (log_prob.detach() + config.target_entropy)).mean()
+    target_entropy = free_channel_target(config.target_entropy, batch.masks)
+    alpha_loss = -(nets.log_alpha * (log_prob.detach() + target_entropy)).mean()
     if config.autotune:
         optimisers.alpha.zero_grad(set_to_none=True)
         alpha_loss.backward()

@@ -194,3 +194,21 @@ def test_caps_changes_the_actor_update_only_when_on() -> None:
     )
     assert all(torch.equal(a, b) for a, b in zip(plain, zero, strict=True))
     assert not all(torch.equal(a, b) for a, b in zip(plain, on, strict=True))
+
+
+def test_masked_channels_count_neither_in_the_entropy_nor_in_its_target() -> None:
+    from fesrl.control.sac import free_channel_target, squashed_log_prob
+
+    g = torch.Generator().manual_seed(0)
+    u, mean = torch.randn(4, 3, generator=g), torch.randn(4, 3, generator=g)
+    log_std = torch.full((4, 3), -0.5)
+    mask = torch.tensor([[1.0, 1.0, 1.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 1.0, 1.0]])
+    full = squashed_log_prob(u, mean, log_std)
+    masked = squashed_log_prob(u, mean, log_std, mask)
+    per_channel = [squashed_log_prob(u[:, [c]], mean[:, [c]], log_std[:, [c]]) for c in range(3)]
+    torch.testing.assert_close(masked[1], per_channel[0][1])
+    assert masked[2].item() == 0.0 and masked[0].item() == full[0].item()
+    torch.testing.assert_close(masked[3], per_channel[1][3] + per_channel[2][3])
+    target = free_channel_target(-3.0, mask)
+    assert target.tolist() == [-3.0, -1.0, 0.0, -2.0]
+    assert free_channel_target(-3.0, None) == -3.0
