@@ -14,7 +14,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from fesrl.physiology.strength_duration import StimulusReference, equivalent_intensity
+from fesrl.physiology.strength_duration import StimulusReference, channel_equivalent_intensities
 from fesrl.stim.current import DEVICES, IDEAL, CurrentRange, device_name
 from fesrl.stim.pulses import ChannelGrid, Pulses, check_modulation
 
@@ -74,5 +74,6 @@ class SimulatedStimulator:
         the pulses are ``None`` for the identity (``is_identity``)."""
         if self.is_identity:
             return applied, None
-        pulses = self._grid.pulses(np.asarray(applied, dtype=np.float64), self.off_below)
-        return equivalent_intensity(pulses.current_ma, pulses.pulse_width_us, self.reference), pulses
+        currents, widths = self._grid.pulse_lists(np.asarray(applied, dtype=np.float64).tolist(), self.off_below)
+        drive = channel_equivalent_intensities(currents, widths, self.reference)
+        return drive, Pulses(np.array(currents), np.array(widths))

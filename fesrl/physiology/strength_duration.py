@@ -13,6 +13,7 @@ Sources and values: docs/reference/device.md.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -64,3 +65,18 @@ def equivalent_intensity(
     strength = np.divide(current * width, width + c)  # mA, up to the person's constant; 0 where off
     reference_ma = strength * (reference.pulse_width_us + c) / reference.pulse_width_us
     return (reference_ma - reference.current_min_ma) / (reference.current_max_ma - reference.current_min_ma)
+
+
+def channel_equivalent_intensities(
+    current_ma: Sequence[float], pulse_width_us: Sequence[float], reference: StimulusReference
+) -> np.ndarray:
+    """``equivalent_intensity`` of a few channels' pulses, one float each (the simulation's hot path): the same
+    numbers, in the same order of operations, without array operations on tiny arrays."""
+    c, reference_width = reference.chronaxie_us, reference.pulse_width_us
+    lo, span = reference.current_min_ma, reference.current_max_ma - reference.current_min_ma
+    widened = reference_width + c
+    out = []
+    for current, width in zip(current_ma, pulse_width_us, strict=True):
+        strength = current * width / (width + c)
+        out.append((strength * widened / reference_width - lo) / span)
+    return np.array(out)

@@ -21,6 +21,7 @@ current never exceeds ``current_max_ma`` nor the device's maximum; the pulse wid
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -96,45 +97,86 @@ def stimulus_pulses(
 
 
 class ChannelGrid:
-    """``stimulus_pulses`` for fixed channels, device and modulation, with the per-channel arrays built once (the
-    simulation's hot path); ``pulses`` takes a float array of one intensity per channel and does not check it."""
+    """``stimulus_pulses`` for fixed channels, device and modulation, with the per-channel constants built once (the
+    simulation's hot path: a few channels, so plain floats per channel rather than array operations); ``pulses``
+    takes one float intensity per channel and does not check it."""
 
     def __init__(self, current_ranges: Sequence[CurrentRange], device: DeviceCurrentLimits, modulation: str) -> None:
         self.current_ranges, self.device, self.modulation = tuple(current_ranges), device, check_modulation(modulation)
-        self._lo = np.array([c.current_min_ma for c in current_ranges], dtype=np.float64)
-        self._span = np.array([c.current_max_ma for c in current_ranges], dtype=np.float64) - self._lo
-        self._width = np.array([c.pulse_width_us for c in current_ranges], dtype=np.float64)
-        top = np.minimum(self._lo + self._span, device.max_current_ma)
-        self._ceiling = floor_to_step(top, device.current_step_ma, tolerance=0.0)  # never above the range's top
+        self._channels = tuple(
+            (
+                float(c.current_min_ma),
+                float(c.current_max_ma) - float(c.current_min_ma),
+                float(c.pulse_width_us),
+                # the highest current on the device's grid within the range's top and the device's maximum
+                _floor(min(float(c.current_max_ma), float(device.max_current_ma)), float(device.current_step_ma), 0.0),
+                float(c.current_max_ma),
+            )
+            for c in self.current_ranges
+        )
+        self._current_step = float(device.current_step_ma)
+        self._width_step = float(device.pulse_width_step_us)
+        self._width_low, self._width_high = float(device.min_pulse_width_us), float(device.max_pulse_width_us)
 
     def pulses(self, values: np.ndarray, off_below: float) -> Pulses:
-        """The pulses for ``values`` (float64, shape ``(channels,)``); see ``stimulus_pulses``."""
-        device = self.device
-        on = np.isfinite(values) & (values > 0.0) & (values >= off_below)
-        u = np.where(on, np.minimum(values, 1.0), 0.0)
-        asked_current = self._lo + u * self._span
+        """The pulses for ``values`` (one float per channel); see ``stimulus_pulses``."""
+        currents, widths = self.pulse_lists(values.tolist(), off_below)
+        return Pulses(np.array(currents), np.array(widths))
+
+    def pulse_lists(self, values: Sequence[float], off_below: float) -> tuple[list[float], list[float]]:
+        """``pulses`` as two lists, currents (mA) and pulse widths (us)."""
+        currents, widths = [], []
+        for value, (lo, span, width, ceiling, _) in zip(values, self._channels, strict=True):
+            current, pulse_width = self._channel_pulse(value, off_below, lo, span, width, ceiling)
+            currents.append(current)
+            widths.append(pulse_width)
+        return currents, widths
+
+    def _channel_pulse(self, value: float, off_below: float, lo: float, span: float, width: float,
+                       ceiling: float) -> tuple[float, float]:  # fmt: skip
+        """``(mA, us)`` of one channel (module docstring), ``(0, 0)`` when off."""
+        if not (math.isfinite(value) and value > 0.0 and value >= off_below):
+            return 0.0, 0.0
+        asked_current = lo + min(value, 1.0) * span
         if self.modulation == "pulse_width":
-            current = self._ceiling
+            current = ceiling
         else:
-            current = np.clip(floor_to_step(asked_current, device.current_step_ma), 0.0, self._ceiling)
+            current = min(max(_floor(asked_current, self._current_step), 0.0), ceiling)
         if self.modulation == "current":
-            pulse_width = self._width
+            pulse_width = width
         else:
-            asked_charge = asked_current * self._width  # mA x us
-            exact = np.divide(asked_charge, current, out=np.zeros_like(current), where=current > 0)
-            pulse_width = floor_to_step(exact, device.pulse_width_step_us)
-            pulse_width = np.clip(pulse_width, device.min_pulse_width_us, device.max_pulse_width_us)
+            asked_charge = asked_current * width  # mA x us
+            exact = asked_charge / current if current > 0 else 0.0
+            pulse_width = min(max(_floor(exact, self._width_step), self._width_low), self._width_high)
             # At the device's shortest pulse the charge may exceed the ask: then the current comes down instead.
-            over = pulse_width * current > asked_charge + _ROUNDING_TOLERANCE
-            if np.any(over):
-                lower = floor_to_step(asked_charge / pulse_width, device.current_step_ma)
-                current = np.where(over, lower, current)
-        live = on & (current > 0) & (pulse_width > 0)
-        return Pulses(np.where(live, current, 0.0), np.where(live, pulse_width, 0.0))
+            if pulse_width * current > asked_charge + _ROUNDING_TOLERANCE:
+                current = _floor(asked_charge / pulse_width, self._current_step)
+        if current > 0 and pulse_width > 0:
+            return current, pulse_width
+        return 0.0, 0.0
 
     def delivered_intensity(self, pulses: Pulses) -> np.ndarray:
         """``delivered_intensity`` for these channels (float64, shape ``(channels,)``)."""
-        return charge_intensity(pulses, self._lo, self._lo + self._span, self._width)
+        out = []
+        for current, pulse_width, (lo, _, width, _, hi) in zip(
+            pulses.current_ma.tolist(), pulses.pulse_width_us.tolist(), self._channels, strict=True
+        ):
+            out.append(_charge_fraction(current * pulse_width, lo * width, hi * width))
+        return np.array(out)
+
+
+def _floor(value: float, step: float, tolerance: float = _ROUNDING_TOLERANCE) -> float:
+    """``floor_to_step`` of one float."""
+    if step <= 0:
+        return value
+    return math.floor(value / step + tolerance) * step
+
+
+def _charge_fraction(charge: float, q_min: float, q_max: float) -> float:
+    """``(charge - q_min) / (q_max - q_min)`` in [0, 1]; 0 for no charge (off)."""
+    if charge <= 0:
+        return 0.0
+    return min(max((charge - q_min) / (q_max - q_min if q_max > q_min else 1.0), 0.0), 1.0)
 
 
 def charge_intensity(pulses: Pulses, current_min_ma: np.ndarray, current_max_ma: np.ndarray,
@@ -144,8 +186,7 @@ def charge_intensity(pulses: Pulses, current_min_ma: np.ndarray, current_max_ma:
     off."""
     q_min, q_max = current_min_ma * pulse_width_us, current_max_ma * pulse_width_us
     charge = pulses.current_ma * pulses.pulse_width_us
-    span = np.where(q_max > q_min, q_max - q_min, 1.0)
-    return np.where(charge > 0, np.clip((charge - q_min) / span, 0.0, 1.0), 0.0)
+    return np.array([_charge_fraction(*q) for q in zip(charge.tolist(), q_min.tolist(), q_max.tolist(), strict=True)])
 
 
 def delivered_intensity(pulses: Pulses, current_ranges: Sequence[CurrentRange]) -> np.ndarray:

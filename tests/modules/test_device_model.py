@@ -102,6 +102,18 @@ def test_strength_duration_follows_lapicque_and_weiss():
     assert equivalent_intensity(0.0, 300.0, reference) < 0.0  # off recruits nothing
 
 
+@FAST
+@given(currents=st.lists(st.floats(0.0, 130.0), min_size=1, max_size=6), data=st.data(),
+       chronaxie=st.floats(100.0, 900.0))  # fmt: skip
+def test_per_channel_strength_duration_equals_the_array_form(currents, data, chronaxie):
+    from fesrl.physiology.strength_duration import channel_equivalent_intensities
+
+    widths = data.draw(st.lists(st.floats(0.0, 500.0), min_size=len(currents), max_size=len(currents)))
+    reference = StimulusReference(12.0, 36.0, 250.0, chronaxie)
+    expected = equivalent_intensity(np.array(currents), np.array(widths), reference)
+    assert channel_equivalent_intensities(currents, widths, reference).tolist() == expected.tolist()
+
+
 def test_the_ideal_device_on_the_reference_is_the_identity():
     reference = StimulusReference()
     ideal = SimulatedStimulator("ideal", "current", [RANGE], reference, 0.02)
@@ -125,6 +137,53 @@ def test_the_env_delivers_the_device_models_pulses():
     ideal = make_env("vertical")
     ideal.reset(seed=0)
     assert ideal.step(np.array([0.5]))[4]["current_ma"] is None  # ideal: the plant gets the gate's intensity
+
+
+def vectorised_pulses(values, ranges, device, modulation, off_below):
+    """The device model written with array operations over channels: an independent statement of the module
+    docstring's rules, for the per-channel implementation to match exactly."""
+    from fesrl.stim.pulses import floor_to_step
+
+    tol = 1e-9
+    lo = np.array([c.current_min_ma for c in ranges], dtype=np.float64)
+    hi = np.array([c.current_max_ma for c in ranges], dtype=np.float64)
+    width = np.array([c.pulse_width_us for c in ranges], dtype=np.float64)
+    ceiling = floor_to_step(np.minimum(hi, device.max_current_ma), device.current_step_ma, tolerance=0.0)
+    values = np.asarray(values, dtype=np.float64)
+    on = np.isfinite(values) & (values > 0.0) & (values >= off_below)
+    u = np.where(on, np.minimum(values, 1.0), 0.0)
+    asked_current = lo + u * (hi - lo)
+    if modulation == "pulse_width":
+        current = ceiling
+    else:
+        current = np.clip(floor_to_step(asked_current, device.current_step_ma), 0.0, ceiling)
+    if modulation == "current":
+        pulse_width = width
+    else:
+        asked_charge = asked_current * width
+        exact = np.divide(asked_charge, current, out=np.zeros_like(current), where=current > 0)
+        pulse_width = np.clip(floor_to_step(exact, device.pulse_width_step_us), device.min_pulse_width_us,
+                              device.max_pulse_width_us)  # fmt: skip
+        over = pulse_width * current > asked_charge + tol
+        current = np.where(over, floor_to_step(asked_charge / pulse_width, device.current_step_ma), current)
+    live = on & (current > 0) & (pulse_width > 0)
+    return np.where(live, current, 0.0), np.where(live, pulse_width, 0.0)
+
+
+@pytest.mark.parametrize("modulation", MODULATIONS)
+@pytest.mark.parametrize("name", list(DEVICES))
+@FAST
+@given(values=st.lists(any_float, min_size=3, max_size=3), off_below=st.floats(0.0, 0.5),
+       bottom=st.sampled_from([4.0, 10.0, 12.5, 16.0]), top=st.sampled_from([20.0, 36.0, 40.0, 63.3]),
+       width=st.sampled_from([100, 250, 300, 500]))  # fmt: skip
+def test_the_per_channel_device_model_matches_its_array_statement(name, modulation, values, off_below, bottom, top,
+                                                                  width):  # fmt: skip
+    device = DEVICES[name]
+    ranges = [CurrentRange(bottom, top, width), RANGE, CurrentRange(6.0, 25.0, 400)]
+    pulses = stimulus_pulses(values, ranges, device, modulation, off_below)
+    current, pulse_width = vectorised_pulses(values, ranges, device, modulation, off_below)
+    assert pulses.current_ma.tolist() == current.tolist()
+    assert pulses.pulse_width_us.tolist() == pulse_width.tolist()
 
 
 def test_delivered_intensity_is_what_the_pulses_carry():
