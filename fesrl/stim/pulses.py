@@ -24,6 +24,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -96,6 +97,17 @@ def stimulus_pulses(
     return ChannelGrid(current_ranges, device, modulation).pulses(values, off_below)
 
 
+class _Channel(NamedTuple):
+    """One channel's constants (mA, mA, us, mA, mA): its range's bottom, span and pulse width, the highest current on
+    the device's grid within the range's top and the device's maximum, and the range's top."""
+
+    lo: float
+    span: float
+    width: float
+    ceiling: float
+    hi: float
+
+
 class ChannelGrid:
     """``stimulus_pulses`` for fixed channels, device and modulation, with the per-channel constants built once (the
     simulation's hot path: a few channels, so plain floats per channel rather than array operations); ``pulses``
@@ -104,13 +116,13 @@ class ChannelGrid:
     def __init__(self, current_ranges: Sequence[CurrentRange], device: DeviceCurrentLimits, modulation: str) -> None:
         self.current_ranges, self.device, self.modulation = tuple(current_ranges), device, check_modulation(modulation)
         self._channels = tuple(
-            (
-                float(c.current_min_ma),
-                float(c.current_max_ma) - float(c.current_min_ma),
-                float(c.pulse_width_us),
-                # the highest current on the device's grid within the range's top and the device's maximum
-                _floor(min(float(c.current_max_ma), float(device.max_current_ma)), float(device.current_step_ma), 0.0),
-                float(c.current_max_ma),
+            _Channel(
+                lo=float(c.current_min_ma),
+                span=float(c.current_max_ma) - float(c.current_min_ma),
+                width=float(c.pulse_width_us),
+                ceiling=_floor(min(float(c.current_max_ma), float(device.max_current_ma)),
+                               float(device.current_step_ma), 0.0),
+                hi=float(c.current_max_ma),
             )
             for c in self.current_ranges
         )
