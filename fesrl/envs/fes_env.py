@@ -66,7 +66,8 @@ class FesEnv(gym.Env):
         limits: the safety gate's limits.
         observation_bounds: ``(low, high)`` of the observation space (wider than the normalisation ranges).
         sensing: the person's sensing and actuation imperfections (``fesrl.plants.sensing``); None or all zero:
-            none, the plant's measurement is the observation.
+            none, the plant's measurement is the observation. Else, in the arm, the angle is read at the hardware
+            loop's 20 ms ticks and the velocity estimated from the readings (``Sensing.read_arm``).
         stimulator: the device model between the gate and a simulated plant (``fesrl.envs.stimulation``); None:
             the plant gets the gate's intensity (a hardware plant, whose driver runs the same device model).
     """
@@ -111,8 +112,11 @@ class FesEnv(gym.Env):
         self._steps_left = 0
         self._previous_applied = np.zeros(len(self.channel_names))
         self._sensing = None
+        self._readings: list[tuple[float, float]] | None = None
         if sensing is not None and sensing.active:
             self._sensing = Sensing(sensing, n_ch, self.dt, resolution_s=timestep_s or self.dt)
+            if task.obs_names[:2] == ("elbow_angle_deg", "elbow_velocity_deg_s") and hasattr(plant, "span_readings"):
+                self._readings = plant.span_readings = []
 
     # --- gymnasium API --------------------------------------------------------------------------------------
     def reset(
@@ -165,8 +169,14 @@ class FesEnv(gym.Env):
         if self._sensing is None:
             measurement = self.plant.apply(drive, self.dt)
         else:  # the person's imperfections: a delay and an efficacy drift in, a noisy biased angle out
-            for delivered, seconds in self._sensing.deliver(drive, self.time_s):
+            readings = self._readings
+            if readings is not None:
+                readings.clear()
+            segments = self._sensing.deliver(drive, self.time_s)
+            for k, (delivered, seconds) in enumerate(segments):
                 measurement = self.plant.apply(delivered, seconds)
+                if readings is not None and k < len(segments) - 1:  # a segment's end within the period
+                    readings.append((measurement.time_s, float(measurement.values[0])))
             measurement = self._sensed(measurement)
         if pulses is not None:
             measurement.current_ma, measurement.pulse_width_us = pulses.current_ma, pulses.pulse_width_us
@@ -200,7 +210,10 @@ class FesEnv(gym.Env):
     # --- helpers --------------------------------------------------------------------------------------------
     def _sensed(self, measurement: Measurement) -> Measurement:
         assert self._sensing is not None
-        values = self._sensing.sense(measurement.values, self.task.tracked_index, self.np_random)
+        if self._readings is not None:  # the arm: the angle read at the loop's ticks, the velocity from the readings
+            values = self._sensing.read_arm(measurement.values, self._readings, measurement.time_s, self.np_random)
+        else:
+            values = self._sensing.sense(measurement.values, self.task.tracked_index, self.np_random)
         return measurement if values is measurement.values else dataclasses.replace(measurement, values=values)
 
     def _observation(self, measurement: Measurement, target: float) -> np.ndarray:

@@ -125,6 +125,9 @@ class FesMujocoPlant:
         self._span_cache: dict[tuple[int, float], tuple[tuple[int, ...], np.ndarray]] = {}
         self._fatigue_scale = self._fraction if physiology.fatigue_drive == "muscle" else np.ones(n_stim)
         self.time_s = 0.0
+        self.span_readings: list[tuple[float, float]] | None = None
+        """``None``, or a list the plant appends ``(time s, first measured value)`` to at each span's end: what a
+        sensor sampling within a control period would see (``fesrl.plants.sensing.Sensing.read_arm``)."""
 
     @property
     def timestep_s(self) -> float:
@@ -165,14 +168,19 @@ class FesMujocoPlant:
         # Unstimulated muscles keep ctrl = 0 (zeroed at reset): only the stimulated ones are written.
         force_scale = self._fraction * fitness
         spans, mean_weights = self._spans(n_steps, tau)
+        readings = self.span_readings
         if len(spans) == 1:
             self.data.ctrl[self._ctrl_index] = force_scale * self._mean_activation
             mujoco.mj_step(self.model, self.data, nstep=n_steps)
         else:  # the exact mean activation of each span, all at once: target + (start - target) * weight
             controls = force_scale * (target + np.multiply.outer(mean_weights, start - target))
+            done = 0
             for steps, control in zip(spans, controls, strict=True):
                 self.data.ctrl[self._ctrl_index] = control
                 mujoco.mj_step(self.model, self.data, nstep=steps)
+                done += steps
+                if readings is not None and done < n_steps:  # the period's end is the measurement itself
+                    readings.append((self.time_s + done * self._timestep_s, float(self._measure_values()[0])))
         self.time_s += n_steps * self._timestep_s
         return self._measurement(new_fitness)
 

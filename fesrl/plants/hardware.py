@@ -25,12 +25,8 @@ import numpy as np
 from fesrl.plants.base import Measurement
 from fesrl.plants.collector import CollectorHold
 from fesrl.plants.realtime import FixedRateClock, JitterStats
+from fesrl.plants.sensing import filtered_velocity
 from fesrl.stim.errors import EMERGENCY_SWITCH
-
-VELOCITY_FILTER_S = 0.05
-"""Time constant of the first-order low-pass on the differentiated angle, in s. IMU angles differentiated at
-50 Hz are noisy; 50 ms keeps the filter well inside the elbow's FES bandwidth (activation T_a = 0.26 s)."""
-
 
 LATE_TICK_S = 0.01
 """A loop tick that wakes at least this late (s) was held up with the whole host, the IMU reader thread included."""
@@ -335,9 +331,8 @@ class HardwarePlant:
     def _update_velocity(self, previous: AngleSample | None, sample: AngleSample) -> None:
         if previous is None or sample.time_s <= previous.time_s:
             return  # the same sample again: keep the filtered velocity
-        dt = sample.time_s - previous.time_s
-        raw = (sample.angle_deg - previous.angle_deg) / dt
-        self._velocity_deg_s += (1.0 - math.exp(-dt / VELOCITY_FILTER_S)) * (raw - self._velocity_deg_s)
+        self._velocity_deg_s = filtered_velocity(self._velocity_deg_s, previous.angle_deg, sample.angle_deg,
+                                                 sample.time_s - previous.time_s)  # fmt: skip
 
     def _measurement(self) -> Measurement:
         assert self.sample is not None

@@ -91,3 +91,51 @@ def test_the_efficacy_drifts_linearly_within_its_limits() -> None:
 def test_bad_settings_are_refused(values: dict, message: str) -> None:
     with pytest.raises(ValueError, match=message):
         SensingSettings(**values)
+
+
+def velocities(sensing: SensingSettings, seed: int = 3, intensity: float = 0.3) -> tuple[np.ndarray, np.ndarray]:
+    """Observed and true elbow velocities (deg/s) of the 6 s constant-intensity episode of ``run``."""
+    person = nominal_person()
+    env = make_env("vertical", person=type(person)(**{**person.__dict__, "sensing": sensing}))
+    env.reset(seed=seed, options=HOLD)
+    observed, true = [], []
+    for _ in range(60):
+        obs, *_ = env.step(np.array([intensity]))
+        observed.append(float(obs[1]))
+        true.append(float(np.degrees(env.unwrapped.plant.data.qvel[0])))
+    return np.array(observed), np.array(true)
+
+
+def test_the_velocity_is_estimated_from_the_angle_readings_as_on_a_person() -> None:
+    from fesrl.plants.sensing import VELOCITY_FILTER_S, filtered_velocity
+
+    # A steady 50 deg/s ramp read every 20 ms: the estimate converges on it; no time passed: unchanged.
+    v = 0.0
+    for k in range(40):
+        v = filtered_velocity(v, 50.0 * 0.02 * k, 50.0 * 0.02 * (k + 1), 0.02)
+    assert v == pytest.approx(50.0, rel=1e-6)
+    assert filtered_velocity(3.0, 1.0, 2.0, 0.0) == 3.0
+    assert VELOCITY_FILTER_S == 0.05
+    # Noise-free readings (a delay only): the estimate follows the true velocity, a little late.
+    observed, true = velocities(SensingSettings(delay_s=0.01))
+    assert np.abs(observed[-20:] - true[-20:]).max() < 2.0  # settled: both near 0
+    assert np.corrcoef(observed[:15], true[:15])[0, 1] > 0.9
+    # 1 deg of IMU noise read at 50 Hz: the estimate is noisy, as a person's plant's is (its filter, its rate).
+    noisy, _ = velocities(SensingSettings(angle_noise_deg=1.0))
+    assert 15.0 < float(np.std(noisy[-30:])) < 60.0
+
+
+def test_read_arm_reads_every_tick_of_the_period() -> None:
+    sensing = Sensing(SensingSettings(angle_noise_deg=0.5), channels=1, dt_s=0.1)
+    assert sensing.ticks == 5
+    sensing.reset()
+    rng = np.random.default_rng(0)
+    first = sensing.read_arm(np.array([10.0, 0.0]), [], 0.0, rng)
+    assert first[1] == 0.0 and abs(first[0] - 10.0) < 3.0
+    draws = np.random.default_rng(0)
+    draws.standard_normal()  # the first reading's
+    readings = [(0.02 * k, 10.0 + 2.0 * k) for k in range(1, 5)]
+    after = sensing.read_arm(np.array([20.0, 100.0]), readings, 0.1, rng)
+    expected_last = 20.0 + 0.5 * [draws.standard_normal() for _ in range(5)][-1]
+    assert after[0] == pytest.approx(expected_last)  # the last tick's reading: the true 20 deg plus its noise
+    assert after[1] != 100.0  # the plant's own velocity is not what is observed
