@@ -148,7 +148,8 @@ class SessionConfig:
     operator); ``auto``: given without asking (the explicit opt-out of a non-interactive run; thresholds as
     configured)."""
     rest_s: float = number(120.0, low=0.0, high=3600.0)
-    """Rest between stimulating stages (s; docs/safety.md); a simulated session does not rest."""
+    """Rest between stimulating stages (s; docs/safety.md); a simulated session does not wait, but its person
+    recovers from fatigue for this long between episodes (``fesrl.session_devices.SimulatedPerson``)."""
     imu_calibration: str = choice("require", "require", "ignore")
     """``require``: refuse to stimulate while a BNO055's CALIB_STAT is below ``imu_min_level``; ``ignore``: go on."""
     imu_min_level: int = number(1, low=0, high=3)

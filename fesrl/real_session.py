@@ -71,6 +71,7 @@ def real_env(cfg: DictConfig, plant: Any, episode_s: float | None = None) -> Fes
         observation_bounds=defaults.observation_bounds,
         sensing=sensing,
         stimulator=plant.device_model if simulated else None,  # on hardware the driver runs the same device model
+        drift_clock=plant.drift_clock if simulated else None,  # one session: the electrodes drift across episodes
     )
 
 

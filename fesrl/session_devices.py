@@ -15,12 +15,15 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
 from fesrl.config import drives_device
 from fesrl.logging.run_record import write_json_atomic
 from fesrl.plants.arm import ArmPlant
+from fesrl.plants.base import Measurement
 from fesrl.plants.hardware import AngleSample, HardwareError, HardwarePlant, UnconfirmedStop, first_line
+from fesrl.plants.sensing import DriftClock
 from fesrl.runner.build import model_scenario
 from fesrl.runner.hardware_config import stimulator_settings
 from fesrl.session.console import OperatorConsole
@@ -223,11 +226,34 @@ class SimulatedPerson(ArmPlant):
     """The volunteer of a simulated session (``stimulator=sim``): the vertical arm of the config's ``person``, at
     full simulation speed, behind ``device_model`` (``fesrl.envs.stimulation.SimulatedStimulator``: by default the
     hardware default device, ``fesrl.runner.build.HARDWARE_DEFAULT_DEVICE``); nothing to stop between episodes and
-    no real-time loop to time."""
+    no real-time loop to time.
 
-    def __init__(self, scenario: str, person: Any, device_model: Any, **kwargs: Any) -> None:
+    One person over the whole session, as the emulated person and a volunteer are: the muscles' fatigue carries from
+    one episode to the next, recovering over ``rest_s`` s between them (``session.rest_s``, the rest a session takes
+    between stages), and the efficacy drift counts the session's stimulated seconds (``drift_clock``, shared by the
+    session's envs: ``fesrl.plants.sensing.DriftClock``).
+    """
+
+    def __init__(self, scenario: str, person: Any, device_model: Any, rest_s: float = 0.0, **kwargs: Any) -> None:
         super().__init__(scenario, person, **kwargs)
         self.device_model = device_model
+        self.rest_s = float(rest_s)
+        self.drift_clock = DriftClock()
+        self._episodes = 0
+
+    def reset(self, rng: np.random.Generator, randomize: bool, target: float | None = None) -> Measurement:
+        """The next episode of the session: the arm at rest, the muscles as the last episode and a rest of
+        ``rest_s`` left them (rested only before the first)."""
+        carried = None
+        if self._episodes:
+            self.fatigue.step(np.zeros_like(self.fatigue.fitness), self.rest_s)  # no activation: recovery only
+            carried = self.fatigue.fitness
+        measurement = super().reset(rng, randomize, target)
+        self._episodes += 1
+        if carried is None:
+            return measurement
+        self.fatigue.reset(carried)
+        return self._measurement()
 
     def stop(self) -> None:
         """Stimulation off between episodes: nothing to do, the next step applies what it is given."""
@@ -269,7 +295,7 @@ def session_plant(cfg: DictConfig, run_dir: Path, progress: SessionProgress) -> 
     record_session(run_dir, device=device_record(cfg),
                    thresholds=simulated_thresholds(person, float(cfg.stimulator.max_intensity)))  # fmt: skip
     plant = SimulatedPerson(model_scenario(cfg), person, simulated_device_model(cfg, person),
-                            random_initial_fitness=1.0)  # fmt: skip
+                            rest_s=float(cfg.session.rest_s), random_initial_fitness=1.0)  # fmt: skip
     try:
         with subject_recording(cfg, run_dir):
             yield plant

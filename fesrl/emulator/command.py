@@ -108,14 +108,15 @@ class EmulatedArm:
         self.drive = 0.0
         """What the plant was last fed: the intensity of the person's curves, delayed and drifted, in [0, 1]."""
         self.time_s = 0.0
-        self.first_on_s: float | None = None
+        self.stimulated_s = 0.0
+        """Seconds with the channel on so far: the efficacy drift's clock, as a simulated session's person counts
+        it (``fesrl.plants.sensing.DriftClock``), so rests and the host's computing time do not drift the person."""
 
     def step(self, output: ChannelOutput) -> float:
         """Advance ``config.step_s`` s under ``output``; the elbow angle the IMUs serve now, in deg."""
-        if output.active and self.first_on_s is None:
-            self.first_on_s = self.time_s
-        since_s = None if self.first_on_s is None else self.time_s - self.first_on_s
-        self.drive = self.imperfections.deliver(pulse_intensity(output, self.person.stimulus), since_s)
+        self.drive = self.imperfections.deliver(pulse_intensity(output, self.person.stimulus), self.stimulated_s)
+        if output.active:
+            self.stimulated_s += self.config.step_s
         self.true_angle_deg = float(self.plant.apply(np.array([self.drive]), self.config.step_s).values[0])
         self.time_s += self.config.step_s
         return self.imperfections.sense(self.true_angle_deg)

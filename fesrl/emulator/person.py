@@ -14,9 +14,9 @@ Pure (no threads, no ptys, time passed in); ``fesrl.emulator.command.EmulatedArm
   range plays no part: a person answers the current and pulse width it receives, whatever the client meant by them.
 - Imperfections (``person.sensing``), all on the emulator's simulation clock (steps of ``step_s``, not wall time):
   the stimulation is held ``delay_s`` (rounded to simulation steps) before it acts, then scaled by
-  ``fesrl.plants.sensing.efficacy_gain`` of the time since the first stimulation-on (the simulated session uses
-  the time into each episode; a session's electrodes drift across episodes), within [0, 1] (below the reference's
-  intensity 0 recruits nothing, so it is 0); white noise and a random-walk bias
+  ``fesrl.plants.sensing.efficacy_gain`` of the seconds stimulated so far in the session (a simulated session's
+  person counts them the same way, across its episodes: ``fesrl.plants.sensing.DriftClock``), within [0, 1]
+  (below the reference's intensity 0 recruits nothing, so it is 0); white noise and a random-walk bias
   (``fesrl.plants.sensing.Sensing.sense``) go on the served elbow angle at every simulation step, so every IMU read
   (100 Hz, ``scenario.sensor.rate_hz``, slower than the 250 Hz simulation) sees fresh noise of the person's RMS.
 """
@@ -91,7 +91,7 @@ class ServedImperfections:
 
     def deliver(self, intensity: float, stimulated_s: float | None) -> float:
         """What reaches the muscles this step: ``intensity`` of ``delay_s`` ago, times the efficacy after
-        ``stimulated_s`` s since the first stimulation-on (``None``: none yet, gain 1), within [0, 1] (a negative
+        ``stimulated_s`` s of stimulation so far (``None`` or 0: none yet, gain 1), within [0, 1] (a negative
         intensity, below the reference's 0, is 0: it recruits nothing, as the recruitment curve makes of it)."""
         self._queue.append(float(intensity))
         delayed = self._queue.popleft()

@@ -28,7 +28,7 @@ from fesrl.envs.trajectories import (
     validate_trajectory,
 )
 from fesrl.plants.base import Measurement, Plant
-from fesrl.plants.sensing import Sensing, SensingSettings
+from fesrl.plants.sensing import DriftClock, Sensing, SensingSettings
 from fesrl.stim.limits import SafetyGate, StimulationLimits, numeric_request
 
 TIME_EPSILON_S = 1e-9
@@ -70,6 +70,7 @@ class FesEnv(gym.Env):
             loop's 20 ms ticks and the velocity estimated from the readings (``Sensing.read_arm``).
         stimulator: the device model between the gate and a simulated plant (``fesrl.envs.stimulation``); None:
             the plant gets the gate's intensity (a hardware plant, whose driver runs the same device model).
+        drift_clock: the efficacy drift's clock, shared by a session's episodes; None: each episode's own.
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
@@ -85,6 +86,7 @@ class FesEnv(gym.Env):
         observation_bounds: tuple[tuple[float, ...], tuple[float, ...]] | None = None,
         sensing: SensingSettings | None = None,
         stimulator: SimulatedStimulator | None = None,
+        drift_clock: DriftClock | None = None,
     ) -> None:
         timestep_s = getattr(plant, "timestep_s", None)  # a MuJoCo plant's physics step; None on hardware
         check_control_period(control_period_s, timestep_s)
@@ -114,7 +116,7 @@ class FesEnv(gym.Env):
         self._sensing = None
         self._readings: list[tuple[float, float]] | None = None
         if sensing is not None and sensing.active:
-            self._sensing = Sensing(sensing, n_ch, self.dt, resolution_s=timestep_s or self.dt)
+            self._sensing = Sensing(sensing, n_ch, self.dt, resolution_s=timestep_s or self.dt, clock=drift_clock)
             if task.obs_names[:2] == ("elbow_angle_deg", "elbow_velocity_deg_s") and hasattr(plant, "span_readings"):
                 self._readings = plant.span_readings = []
 
@@ -172,7 +174,7 @@ class FesEnv(gym.Env):
             readings = self._readings
             if readings is not None:
                 readings.clear()
-            segments = self._sensing.deliver(drive, self.time_s)
+            segments = self._sensing.deliver(drive)
             for k, (delivered, seconds) in enumerate(segments):
                 measurement = self.plant.apply(delivered, seconds)
                 if readings is not None and k < len(segments) - 1:  # a segment's end within the period

@@ -46,8 +46,8 @@ class SensingSettings:
             times ``sqrt(t)`` (deg per sqrt(s)).
         delay_s: time between a stimulation command and its effect on the muscles, in s (electromechanical delay
             plus sensing and transport latency); any value, not only whole control periods.
-        gain_drift_per_min: the stimulation's efficacy changes by this fraction per minute of the episode
-            (``1 + drift * t / 60``, within ``GAIN_LIMITS``).
+        gain_drift_per_min: the stimulation's efficacy changes by this fraction per minute of stimulation
+            (``1 + drift * t / 60``, ``t`` the seconds stimulated so far, within ``GAIN_LIMITS``; ``DriftClock``).
     """
 
     angle_noise_deg: float = 0.0
@@ -72,6 +72,15 @@ class SensingSettings:
                     or self.gain_drift_per_min)  # fmt: skip
 
 
+@dataclass
+class DriftClock:
+    """The efficacy drift's clock: seconds with any channel stimulated so far. An episode's own (``Sensing``'s
+    default, from 0 at each reset) or a session's, shared by its episodes (a simulated session's person), as the
+    emulated person counts it over the whole session (``fesrl.emulator.command``)."""
+
+    stimulated_s: float = 0.0
+
+
 def efficacy_gain(time_s: float, gain_drift_per_min: float) -> float:
     """The stimulation's efficacy factor ``time_s`` into an episode (1 at its start), within ``GAIN_LIMITS``."""
     return float(min(max(1.0 + gain_drift_per_min * time_s / 60.0, GAIN_LIMITS[0]), GAIN_LIMITS[1]))
@@ -92,8 +101,11 @@ class Sensing:
     """
 
     def __init__(self, settings: SensingSettings, channels: int, dt_s: float, resolution_s: float = 0.002,
-                 tick_s: float = READING_TICK_S) -> None:  # fmt: skip
+                 tick_s: float = READING_TICK_S, clock: DriftClock | None = None) -> None:  # fmt: skip
         self.settings, self.channels, self.dt_s = settings, channels, dt_s
+        self.clock = clock or DriftClock()
+        """The drift's clock; a session's is shared and never reset here."""
+        self._own_clock = clock is None
         self.ticks = max(1, round(dt_s / tick_s))
         """Angle readings per control period (the hardware loop's ticks)."""
         whole = math.floor(settings.delay_s / dt_s + 1e-9)
@@ -108,19 +120,26 @@ class Sensing:
         self._velocity_deg_s = 0.0
 
     def reset(self) -> None:
-        """A new episode: nothing in flight, no bias, no reading yet."""
+        """A new episode: nothing in flight, no bias, no reading yet; an episode's own drift clock restarts."""
+        if self._own_clock:
+            self.clock.stimulated_s = 0.0
         self._queue = deque(np.zeros(self.channels) for _ in range(self.whole_periods + 1))
         self._bias_deg = 0.0
         self._reading, self._true, self._velocity_deg_s = None, None, 0.0
 
-    def deliver(self, applied: np.ndarray, time_s: float) -> list[tuple[np.ndarray, float]]:
+    def deliver(self, applied: np.ndarray) -> list[tuple[np.ndarray, float]]:
         """What reaches the muscles this period, as ``(intensity, seconds)`` segments summing to ``dt_s``: the
-        commands of ``delay_s`` ago, times the efficacy at ``time_s``, within [0, 1]."""
-        self._queue.append(np.asarray(applied, dtype=np.float64))
+        commands of ``delay_s`` ago, times the efficacy after the clock's stimulated seconds, within [0, 1]; a
+        period with any channel on advances the clock by ``dt_s``."""
+        applied = np.asarray(applied, dtype=np.float64)
+        self._queue.append(applied)
         older = self._queue.popleft()  # n + 1 periods ago
         newer = self._queue[0]  # n periods ago (``applied`` itself when n = 0)
         segments = [(older, self.fraction_s), (newer, self.dt_s - self.fraction_s)]
-        gain = efficacy_gain(time_s, self.settings.gain_drift_per_min) if self.settings.gain_drift_per_min else None
+        drift = self.settings.gain_drift_per_min
+        gain = efficacy_gain(self.clock.stimulated_s, drift) if drift else None
+        if np.any(applied > 0.0):
+            self.clock.stimulated_s += self.dt_s
         return [(u if gain is None else np.clip(u * gain, 0.0, 1.0), s) for u, s in segments if s > 0.0]
 
     def read_arm(self, values: np.ndarray, samples: list[tuple[float, float]], time_s: float,

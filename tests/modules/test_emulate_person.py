@@ -154,7 +154,7 @@ def test_one_physics_the_emulators_4ms_steps_move_the_arm_as_the_envs_01s_steps(
 
 def test_population_person_arm_is_its_plant_behind_its_delay_and_efficacy_drift():
     """Person 1000: its plant, fed the pulses' equivalent intensity on its own reference (its drawn chronaxie)
-    delayed by its delay_s and scaled by the efficacy since the first stimulation-on, within [0, 1]; the angle
+    delayed by its delay_s and scaled by the efficacy after the seconds stimulated so far, within [0, 1]; the angle
     served differs from the plant's by its IMU noise and bias."""
     config = PersonConfig(person="population", person_seed=1000)
     person = served_person("population", 1000)
@@ -170,11 +170,11 @@ def test_population_person_arm_is_its_plant_behind_its_delay_and_efficacy_drift(
         served.append(arm.step(output))
         true.append(arm.true_angle_deg)
     lag = round(sensing.delay_s / STEP_S)
-    first_on = next(k for k, o in enumerate(outputs) if o.active)
+    stimulated_before = np.concatenate([[0], np.cumsum([o.active for o in outputs])[:-1]]) * STEP_S
     expected = np.zeros(len(outputs))
     for k in range(lag, len(outputs)):
-        gain = efficacy_gain((k - first_on) * STEP_S, sensing.gain_drift_per_min) if k >= first_on else 1.0
-        expected[k] = u[k - lag] * gain
+        expected[k] = u[k - lag] * efficacy_gain(stimulated_before[k], sensing.gain_drift_per_min)
+    assert arm.stimulated_s == pytest.approx(sum(o.active for o in outputs) * STEP_S)
     np.testing.assert_allclose(true, plant_angles(person, np.clip(expected, 0, 1)), rtol=0, atol=1e-9)
     noise = np.array(served) - np.array(true)
     assert 0.7 * sensing.angle_noise_deg < noise.std() < 1.3 * sensing.angle_noise_deg

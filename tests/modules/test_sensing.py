@@ -54,14 +54,14 @@ def test_a_delay_shifts_the_muscles_response_by_whole_control_periods() -> None:
 def test_a_delay_shorter_than_a_period_splits_it_between_the_old_and_the_new_command() -> None:
     sensing = Sensing(SensingSettings(delay_s=0.04), channels=1, dt_s=0.1, resolution_s=0.002)
     sensing.reset()
-    first = sensing.deliver(np.array([0.5]), 0.0)
+    first = sensing.deliver(np.array([0.5]))
     assert [x for u, s in first for x in (float(u[0]), s)] == pytest.approx([0.0, 0.04, 0.5, 0.06])
-    second = sensing.deliver(np.array([0.2]), 0.1)
+    second = sensing.deliver(np.array([0.2]))
     assert [x for u, s in second for x in (float(u[0]), s)] == pytest.approx([0.5, 0.04, 0.2, 0.06])
     late = Sensing(SensingSettings(delay_s=0.13), channels=1, dt_s=0.1)  # a period and 30 ms
     late.reset()
-    assert [s for _, s in late.deliver(np.array([0.5]), 0.0)] == pytest.approx([0.03, 0.07])
-    assert [float(u[0]) for u, _ in late.deliver(np.array([0.7]), 0.1)] == pytest.approx([0.0, 0.5])
+    assert [s for _, s in late.deliver(np.array([0.5]))] == pytest.approx([0.03, 0.07])
+    assert [float(u[0]) for u, _ in late.deliver(np.array([0.7]))] == pytest.approx([0.0, 0.5])
 
 
 def test_a_fractional_delay_lags_the_response_in_the_env() -> None:
@@ -76,10 +76,23 @@ def test_a_fractional_delay_lags_the_response_in_the_env() -> None:
 def test_the_efficacy_drifts_linearly_within_its_limits() -> None:
     assert efficacy_gain(0.0, 0.02) == 1.0 and efficacy_gain(60.0, 0.02) == pytest.approx(1.02)
     assert efficacy_gain(1e6, 0.02) == GAIN_LIMITS[1] and efficacy_gain(1e6, -0.02) == GAIN_LIMITS[0]
-    sensing = Sensing(SensingSettings(gain_drift_per_min=-0.1), channels=1, dt_s=0.1)
-    sensing.reset()
-    [(delivered, seconds)] = sensing.deliver(np.array([0.5]), 300.0)
-    assert delivered == pytest.approx([0.25]) and seconds == 0.1  # 5 min at -10 %/min: half
+    from fesrl.plants.sensing import DriftClock
+
+    session = DriftClock(stimulated_s=300.0)
+    sensing = Sensing(SensingSettings(gain_drift_per_min=-0.1), channels=1, dt_s=0.1, clock=session)
+    sensing.reset()  # a session's clock is not the episode's: it carries on
+    [(delivered, seconds)] = sensing.deliver(np.array([0.5]))
+    assert delivered == pytest.approx([0.25]) and seconds == 0.1  # 5 min stimulated at -10 %/min: half
+    assert session.stimulated_s == pytest.approx(300.1)
+    sensing.deliver(np.array([0.0]))  # off: the clock stands
+    assert session.stimulated_s == pytest.approx(300.1)
+    own = Sensing(SensingSettings(gain_drift_per_min=-0.1), channels=1, dt_s=0.1)
+    own.reset()
+    for _ in range(10):
+        own.deliver(np.array([0.5]))
+    assert own.clock.stimulated_s == pytest.approx(1.0)
+    own.reset()  # an episode's own clock restarts
+    assert own.clock.stimulated_s == 0.0
 
 
 @pytest.mark.parametrize(
