@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import json
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -241,6 +241,26 @@ class SimulatedPerson(ArmPlant):
         self.drift_clock = DriftClock()
         self._episodes = 0
 
+    def threshold_ramp(self, currents_ma: Sequence[float], pulse_width_us: float, tick_s: float) -> float:
+        """What a session's threshold procedure does to the person, without an operator: the ramp's delivered
+        ``currents_ma`` (one per ``tick_s``, at ``pulse_width_us``, on the person's reference channel by
+        strength-duration, scaled by the drift's efficacy), so that fatigue and the drift clock carry into the session
+        as on the emulator; counts as the session's first stage. Returns the seconds stimulated."""
+        from fesrl.physiology.strength_duration import equivalent_intensity
+        from fesrl.plants.sensing import efficacy_gain
+
+        self.reset(np.random.default_rng(0), randomize=False)
+        drift = self.person.sensing.gain_drift_per_min
+        stimulated = 0.0
+        for current in currents_ma:
+            intensity = float(equivalent_intensity(current, pulse_width_us, self.person.stimulus)) if current else 0.0
+            gain = efficacy_gain(self.drift_clock.stimulated_s, drift) if drift else 1.0
+            self.apply(np.array([min(max(intensity * gain, 0.0), 1.0)]), tick_s)
+            if current > 0:
+                self.drift_clock.stimulated_s += tick_s
+                stimulated += tick_s
+        return stimulated
+
     def reset(self, rng: np.random.Generator, randomize: bool, target: float | None = None) -> Measurement:
         """The next episode of the session: the arm at rest, the muscles as the last episode and a rest of
         ``rest_s`` left them (rested only before the first)."""
@@ -296,11 +316,32 @@ def session_plant(cfg: DictConfig, run_dir: Path, progress: SessionProgress) -> 
                    thresholds=simulated_thresholds(person, float(cfg.stimulator.max_intensity)))  # fmt: skip
     plant = SimulatedPerson(model_scenario(cfg), person, simulated_device_model(cfg, person),
                             rest_s=float(cfg.session.rest_s), random_initial_fitness=1.0)  # fmt: skip
+    if bool(cfg.session.threshold.procedure):
+        simulated_threshold_ramp(cfg, plant)
     try:
         with subject_recording(cfg, run_dir):
             yield plant
     finally:
         plant.close()
+
+
+def simulated_threshold_ramp(cfg: DictConfig, plant: SimulatedPerson) -> None:
+    """The threshold procedure's ramp on a simulated session's person, as a hardware session runs it to reach the
+    session's range: from ``session.threshold.start_ma`` at ``rate_ma_s`` up to the level tolerated, ``current_max_ma
+    / (1 - margin_fraction)`` (within the device's maximum), on the device's current steps at the channel's pulse
+    width; the operator's marks are the range itself (``simulated_thresholds``)."""
+    from fesrl.session.thresholds import ramp_currents_ma
+
+    model = plant.device_model
+    channel = model.current_ranges[0]
+    threshold = cfg.session.threshold
+    tolerated = min(channel.current_max_ma / (1.0 - float(threshold.margin_fraction)), model.device.max_current_ma)
+    step = float(model.device.current_step_ma)
+    currents = ramp_currents_ma(float(threshold.start_ma), float(threshold.rate_ma_s), tolerated, step,
+                                float(cfg.scenario.loop_period_s))  # fmt: skip
+    seconds = plant.threshold_ramp(currents, channel.pulse_width_us, float(cfg.scenario.loop_period_s))
+    print(f"threshold (simulated): the ramp from {float(threshold.start_ma):g} to {tolerated:g} mA stimulated the "
+          f"person for {seconds:.0f} s (fatigue and drift carry into the session)")
 
 
 def simulated_device_model(cfg: DictConfig, person: Any) -> Any:

@@ -62,6 +62,21 @@ def ramp_current_ma(elapsed_s: float, start_ma: float, rate_ma_s: float, ceiling
     return min(start_ma + rate_ma_s * max(elapsed_s, 0.0), ceiling_ma)
 
 
+def ramp_currents_ma(start_ma: float, rate_ma_s: float, ceiling_ma: float, step_ma: float,
+                     tick_s: float) -> list[float]:  # fmt: skip
+    """The currents a device delivers at each tick of a ramp run to its ceiling (mA, pure): ``ramp_current_ma`` at
+    every ``tick_s`` from the start, rounded down to the device's ``step_ma`` (``fesrl.stim.pulses``, current
+    modulation), until the target reaches the ceiling (that tick included)."""
+    currents = []
+    k = 0
+    while True:
+        target = ramp_current_ma(k * tick_s, start_ma, rate_ma_s, ceiling_ma)
+        currents.append(math.floor(target / step_ma + 1e-9) * step_ma if step_ma > 0 else target)
+        if target >= ceiling_ma:
+            return currents
+        k += 1
+
+
 def channel_range(motor_ma: float, tolerated_ma: float, margin_fraction: float, step_ma: float) -> tuple[float, float]:
     """``(current_min_ma, current_max_ma)`` from the marks: the motor threshold, and the tolerated level less the
     margin rounded down to ``step_ma``; raises ``ValueError`` when nothing is left between them (pure)."""

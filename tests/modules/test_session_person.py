@@ -57,3 +57,20 @@ def test_the_efficacy_drift_counts_the_sessions_stimulated_seconds_across_envs()
     assert plant.drift_clock.stimulated_s == pytest.approx(5.0)
     stimulate(session_env(plant), 0.5, 20)  # another stage's env: the same session clock
     assert plant.drift_clock.stimulated_s == pytest.approx(7.0)
+
+
+def test_the_threshold_ramp_fatigues_the_person_and_runs_the_drift_clock():
+    from fesrl.session.thresholds import ramp_currents_ma
+
+    currents = ramp_currents_ma(4.0, 1.0, 40.0, 2.0, 0.02)
+    assert currents[0] == 4.0 and currents[-1] == 40.0 and len(currents) == 1801  # 36 s at 50 Hz, both ends
+    assert all(c % 2.0 == 0.0 for c in currents) and currents == sorted(currents)
+    assert ramp_currents_ma(4.0, 1.0, 5.0, 0.0, 0.5)[-1] == 5.0  # an ideal device: no steps
+    person = served_person("population", 1001)
+    plant = SimulatedPerson("vertical", person, device_model=None, rest_s=120.0, random_initial_fitness=1.0)
+    seconds = plant.threshold_ramp(currents, 300, 0.02)
+    assert seconds == pytest.approx(36.02) and plant.drift_clock.stimulated_s == pytest.approx(36.02)
+    tired = plant.fatigue.fitness
+    assert tired.min() < 0.97  # up to 40 mA: the ramp's end is full stimulation
+    session_env(plant).reset(seed=0, options=HOLD)  # the staircase, after the session's rest
+    assert np.all(plant.fatigue.fitness > tired) and plant.fatigue.fitness.min() < 1.0
