@@ -316,13 +316,21 @@ def session_plant(cfg: DictConfig, run_dir: Path, progress: SessionProgress) -> 
                    thresholds=simulated_thresholds(person, float(cfg.stimulator.max_intensity)))  # fmt: skip
     plant = SimulatedPerson(model_scenario(cfg), person, simulated_device_model(cfg, person),
                             rest_s=float(cfg.session.rest_s), random_initial_fitness=1.0)  # fmt: skip
-    if bool(cfg.session.threshold.procedure):
+    if runs_threshold_ramp(cfg):
         simulated_threshold_ramp(cfg, plant)
     try:
         with subject_recording(cfg, run_dir):
             yield plant
     finally:
         plant.close()
+
+
+def runs_threshold_ramp(cfg: DictConfig) -> bool:
+    """Whether a hardware session with this config ramps the thresholds (``session_thresholds``): the procedure is
+    on, an operator marks it (not ``session.go_ahead=auto``) and no ``from_file`` gives them."""
+    threshold = cfg.session.threshold
+    return (bool(threshold.procedure) and str(cfg.session.go_ahead) != "auto"
+            and threshold.get("from_file") is None)  # fmt: skip
 
 
 def simulated_threshold_ramp(cfg: DictConfig, plant: SimulatedPerson) -> None:
