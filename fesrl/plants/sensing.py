@@ -178,7 +178,7 @@ class Sensing:
         if s.bias_drift_deg_per_sqrt_s:
             self._bias_deg += s.bias_drift_deg_per_sqrt_s * math.sqrt(seconds) * float(rng.standard_normal())
         noise = s.angle_noise_deg * float(rng.standard_normal()) if s.angle_noise_deg else 0.0
-        return angle_deg + self._bias_deg + noise
+        return angle_deg + (self._bias_deg + noise)
 
     def sense(self, values: np.ndarray, index: int, rng: np.random.Generator) -> np.ndarray:
         """``values`` with the noisy, biased reading of entry ``index`` (the angle, deg); the bias takes one
@@ -186,9 +186,6 @@ class Sensing:
         s = self.settings
         if not (s.angle_noise_deg or s.bias_drift_deg_per_sqrt_s):
             return values
-        if s.bias_drift_deg_per_sqrt_s:
-            self._bias_deg += s.bias_drift_deg_per_sqrt_s * math.sqrt(self.dt_s) * float(rng.standard_normal())
-        noise = s.angle_noise_deg * float(rng.standard_normal()) if s.angle_noise_deg else 0.0
         sensed = np.array(values, dtype=np.float64)
-        sensed[index] += self._bias_deg + noise
+        sensed[index] = self._read(float(sensed[index]), self.dt_s, rng)
         return sensed
