@@ -14,7 +14,7 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import numpy as np
@@ -113,14 +113,33 @@ def trajectory_csv(tmp_path: Path, duration_s: float) -> Path:
 
 
 def stimulating_eval(protocol: str, emulator: Emulator, tmp_path: Path) -> tuple[subprocess.Popen, Path]:
-    """A 60 s PID evaluation on the person, returned once the emulator has stimulated for 0.5 s."""
+    """A 60 s PID evaluation on the person holding 45 deg, returned once the emulator has stimulated for 0.5 s."""
     run_dir = tmp_path / "run"
-    csv = trajectory_csv(tmp_path, 60.0)
+    csv = tmp_path / "trajectory.csv"  # its episode: eval_trajectory
+    csv.write_text("time_s,target\n0,45\n60,45\n")  # well above the relaxed arm: the PID stimulates while rising
     started = time.monotonic()
     proc = client(protocol, emulator, "eval", run_dir, "controller=pid", f"task.trajectory={csv}", *TOLERANT)
     emulator.wait_for("on", started, timeout_s=60)
     time.sleep(0.5)
     return proc, run_dir
+
+
+def stop_while_stimulating(emulator: Emulator, stop: Callable[[], None], timeout_s: float = 30.0) -> float:
+    """Call ``stop`` while the emulator's channel is on; the monotonic time it was called.
+
+    The PID may switch the channel off by itself (an overshoot under ``off_below``); a stop sent then proves nothing,
+    so this waits for stimulation to be on. Fails if an off event turns out to precede the stop (it was in flight).
+    """
+    deadline = time.monotonic() + timeout_s
+    while not (emulator.events and emulator.events[-1][0] == "on"):
+        assert time.monotonic() < deadline, emulator.lines[-5:]
+        time.sleep(0.005)
+    sent = time.monotonic()
+    stop()
+    time.sleep(0.05)  # an event already in the pipe arrives
+    before = [kind for kind, at in emulator.events if at < sent]
+    assert before[-1] == "on", f"stimulation had stopped before the stop was sent: {emulator.lines[-5:]}"
+    return sent
 
 
 SCRIPTED_OPERATOR = [sys.executable, "-m", "fesrl.session.scripted_operator", "--motor-ma", "16",
@@ -251,8 +270,7 @@ def test_a_stopped_session_resumes_at_its_first_unfinished_stage(protocol, emula
 @pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
 def test_rehastim1_stop_is_sent_on_sigterm_and_sigint(protocol, emulator, tmp_path, signum):
     proc, run_dir = stimulating_eval(protocol, emulator, tmp_path)
-    sent = time.monotonic()
-    proc.send_signal(signum)
+    sent = stop_while_stimulating(emulator, lambda: proc.send_signal(signum))
     stopped = emulator.wait_for("off", sent, timeout_s=5)
     _, err = proc.communicate(timeout=30)
     assert stopped - sent < 0.5
@@ -264,8 +282,7 @@ def test_rehastim1_stop_is_sent_on_sigterm_and_sigint(protocol, emulator, tmp_pa
 @pytest.mark.parametrize("protocol", ["rehastim2"])
 def test_rehastim2_watchdog_stops_within_1_3_s_after_sigkill(protocol, emulator, tmp_path):
     proc, _ = stimulating_eval(protocol, emulator, tmp_path)
-    killed = time.monotonic()
-    proc.kill()
+    killed = stop_while_stimulating(emulator, proc.kill)
     proc.wait(timeout=10)
     stopped = emulator.wait_for("off", killed, timeout_s=5)
     assert stopped - killed <= 1.3
@@ -333,8 +350,7 @@ def test_a_key_on_the_terminal_stops_stimulation(protocol, emulator, tmp_path):
     try:
         emulator.wait_for("on", started, timeout_s=60)
         time.sleep(0.3)
-        pressed = time.monotonic()
-        os.write(master, b"q")
+        pressed = stop_while_stimulating(emulator, lambda: os.write(master, b"q"))
         stopped = emulator.wait_for("off", pressed, timeout_s=5)
         _, err = proc.communicate(timeout=30)
     finally:

@@ -162,17 +162,12 @@ def test_a_second_eval_in_a_directory_in_use_is_refused_and_touches_nothing(tmp_
 @pytest.mark.slow
 def test_sigterm_in_a_real_session_stops_stimulation_first_then_ends_like_the_rest(protocol, tmp_path) -> None:
     """``scenario=real`` against the emulated RehaStim: the stimulator's stop path runs, then the same one line."""
-    from .test_real_session import Emulator, stimulating_eval
+    from .test_real_session import Emulator, stimulating_eval, stop_while_stimulating
 
     emulator = Emulator(protocol)
     try:
         proc, run_dir = stimulating_eval(protocol, emulator, tmp_path)
-        deadline = time.monotonic() + 30  # the PID may switch the channel off by itself (an overshoot under
-        while not (emulator.events and emulator.events[-1][0] == "on"):  # off_below): signal while it stimulates
-            assert time.monotonic() < deadline, emulator.lines[-5:]
-            time.sleep(0.005)
-        sent = time.monotonic()
-        proc.send_signal(signal.SIGTERM)
+        sent = stop_while_stimulating(emulator, lambda: proc.send_signal(signal.SIGTERM))
         stopped = emulator.wait_for("off", sent, timeout_s=5)
         _, err = proc.communicate(timeout=60)
     finally:
