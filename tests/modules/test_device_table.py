@@ -1,0 +1,50 @@
+"""scripts/device_table.py: runs grouped by controller, device, modulation and test, over persons and seeds."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+from pathlib import Path
+
+import pytest
+import yaml
+
+SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "device_table.py"
+
+
+@pytest.fixture(scope="module")
+def device_table():
+    spec = importlib.util.spec_from_file_location("device_table", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def write_run(root: Path, name: str, person: dict, seed: int, rmse: float, device: str = "rehastim1") -> None:
+    run = root / name
+    run.mkdir(parents=True)
+    config = {"controller": {"kind": "pid", "gains": None}, "stimulator": {"device": device, "modulation": "charge"},
+              "person": person}  # fmt: skip
+    (run / "config.yaml").write_text(yaml.safe_dump(config))
+    metrics = {"controller": "pid", "command": "eval", "seed": seed,
+               "eval": {"ramp": {"rmse": rmse, "stimulation_total_variation": 10 * rmse}}}  # fmt: skip
+    (run / "metrics.json").write_text(json.dumps(metrics))
+
+
+def test_persons_of_one_seed_are_separate_runs_with_a_median(device_table, tmp_path):
+    for k, rmse in zip((1000, 1001, 1002), (1.0, 2.0, 6.0), strict=True):
+        write_run(tmp_path, f"p{k}", {"name": "population", "seed": k}, seed=0, rmse=rmse)
+    (row,) = device_table.table([str(tmp_path)])
+    assert row["persons"] == ["population-1000", "population-1001", "population-1002"] and row["seeds"] == [0]
+    assert row["runs"] == 3 and row["rmse_median"] == 2.0 and row["rmse_mean"] == 3.0 and row["tv_max"] == 60.0
+    assert "| 3 x 1 | 2.00 / 3.00 (1.00-6.00) |" in device_table.markdown([row])
+
+
+def test_seeds_of_the_nominal_person_keep_the_plain_table(device_table, tmp_path):
+    for seed, rmse in ((0, 1.0), (1, 3.0)):
+        write_run(tmp_path, f"s{seed}", {"name": "nominal"}, seed=seed, rmse=rmse)
+    write_run(tmp_path, "other_device", {"name": "nominal"}, seed=0, rmse=9.0, device="ideal")
+    rows = device_table.table([str(tmp_path)])
+    assert [(r["device"], r["runs"]) for r in rows] == [("ideal", 1), ("rehastim1", 2)]
+    text = device_table.markdown(rows)
+    assert "| seeds |" in text and "| pid (shipped) | rehastim1 | charge | `ramp` | 2 | 2.00 (1.00-3.00) |" in text
