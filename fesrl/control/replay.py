@@ -123,6 +123,7 @@ def flatten_episodes(
     her: bool,
     action_mask: ActionMask | None = None,
     her_offset_steps: int = 1,
+    critic_actions: Callable[[Episode], np.ndarray] | None = None,
 ) -> FlatTransitions:
     """Real transitions of every episode, then (if ``her``) one hindsight copy of each.
 
@@ -134,6 +135,8 @@ def flatten_episodes(
         her_offset_steps: the copies' target is the value reached this many steps ahead (``hindsight_targets``).
         action_mask: the agent's action pattern (masks of ones without one); a hindsight copy keeps its step's
             masks, which depend on the measurement only.
+        critic_actions: the action column the critics learn from, per episode ``(T_i, channels)``; None: the
+            stored (delivered) intensities. The rewards are always the delivered intensities'.
 
     Returns:
         The flat transitions, real rows first.
@@ -152,7 +155,7 @@ def flatten_episodes(
             FlatTransitions(
                 reps=rep[:-1],
                 targets=target[:-1],
-                actions=episode.actions,
+                actions=episode.actions if critic_actions is None else critic_actions(episode),
                 rewards=episode.rewards.astype(np.float32),
                 next_reps=rep[1:],
                 next_targets=target[1:],
@@ -247,7 +250,9 @@ def build_flat_buffer(
     error_input: bool = False,
     action_mask: ActionMask | None = None,
     her_offset_steps: int = 1,
+    critic_actions: Callable[[Episode], np.ndarray] | None = None,
 ) -> FlatBuffer:
     """Re-encode ``episodes`` with ``encode`` and build the temporary buffer (with hindsight copies if ``her``)."""
-    flat = flatten_episodes(episodes, encode(episodes), scaler.spec, her, action_mask, her_offset_steps)
+    flat = flatten_episodes(episodes, encode(episodes), scaler.spec, her, action_mask, her_offset_steps,
+                            critic_actions)  # fmt: skip
     return FlatBuffer(flat, scaler, error_input)

@@ -20,6 +20,7 @@ import torch
 from fesrl.atomic_io import write_atomic
 from fesrl.control.action_pattern import action_mask
 from fesrl.control.base import Transition
+from fesrl.control.incremental import increment_codes, incremental_intensity, previous_intensities
 from fesrl.control.replay import Episode, EpisodeReplay, build_flat_buffer, goal_features
 from fesrl.control.sac import SACNets, SACOptimisers, SACUpdateConfig, sac_update
 from fesrl.control.sac_checkpoint import CHECKPOINT_FORMAT, CheckpointError, checked_checkpoint
@@ -57,6 +58,8 @@ class SACGRUAgent:
             if config.use_gru:
                 rep_dim = config.gru_hidden + (self.scaler.feature_dim if config.observation_input else 0)
             goal_dim = 2 if config.error_input else 1
+            if config.incremental_step is not None:
+                rep_dim += channels  # the intensity delivered at the previous action
             self.nets = SACNets.build(rep_dim + goal_dim, channels, config.hidden_sizes, config.initial_alpha)
         self.optimisers = SACOptimisers.build(self.nets, config.lr, config.alpha_lr)
         target_entropy = channels * config.target_entropy_per_channel
@@ -85,6 +88,7 @@ class SACGRUAgent:
         self._hidden = self.state_rep.initial_hidden() if self.state_rep else None
         self._pending: tuple[torch.Tensor, torch.Tensor] | None = None  # (features s[t], action a[t]) to commit
         self._pending_observed = True  # False while _pending holds the asked action: no observe() came yet
+        self._last_delivered = np.zeros(self.channels)  # the incremental action's base
 
     def _check_obs(self, obs: np.ndarray) -> np.ndarray:
         obs = np.asarray(obs, dtype=np.float32)
@@ -123,6 +127,8 @@ class SACGRUAgent:
                 rep = torch.cat([rep, features])
         else:
             rep = features
+        if self.config.incremental_step is not None:
+            rep = torch.cat([rep, torch.from_numpy(self._last_delivered.astype(np.float32))])
         tracked = obs[self.task.tracked_index : self.task.tracked_index + 1]
         target = obs[self.task.target_index : self.task.target_index + 1]
         goal = torch.from_numpy(goal_features(self.scaler, tracked, target, self.config.error_input)[0])
@@ -133,7 +139,8 @@ class SACGRUAgent:
 
         During the first ``warmup_episodes`` episodes, ``explore`` draws uniform random actions; later it samples
         the policy; otherwise the policy's mean ``sigmoid(mu)`` is applied. With an ``action_pattern`` the
-        intensities are then multiplied by its mask at ``obs``.
+        intensities are then multiplied by its mask at ``obs``; with an ``incremental_step`` the output is a change
+        on the intensity delivered at the last step (``fesrl.control.incremental``).
         """
         obs = self._check_obs(obs)
         policy_input, features = self._policy_input(obs)
@@ -147,8 +154,12 @@ class SACGRUAgent:
                     action = self.nets.actor.deterministic(policy_input)[0]
         if self.action_mask is not None:
             action = action * torch.from_numpy(self.action_mask(obs))
-        self._pending, self._pending_observed = (features, action), False
-        return action.numpy().astype(np.float64).clip(0.0, 1.0)
+        intensity = action.numpy().astype(np.float64).clip(0.0, 1.0)
+        if self.config.incremental_step is not None:  # the output is a change on the last delivered intensity
+            intensity = incremental_intensity(self._last_delivered, intensity, self.config.incremental_step)
+            self._last_delivered = intensity  # until observe() says what was delivered
+        self._pending, self._pending_observed = (features, torch.from_numpy(intensity.astype(np.float32))), False
+        return intensity
 
     def _warn_unobserved(self) -> None:
         """A loop that acts without ``observe``: the GRU reads the intensity asked, not the one delivered."""
@@ -170,6 +181,7 @@ class SACGRUAgent:
         self._obs.append(self._check_obs(transition.next_obs))
         features = torch.from_numpy(self.scaler.features(self._obs[-2]))
         self._pending, self._pending_observed = (features, torch.from_numpy(action)), True
+        self._last_delivered = action.astype(np.float64)
         if transition.terminated or transition.truncated:
             self._close_episode()
 
@@ -177,12 +189,21 @@ class SACGRUAgent:
 
     def _encode(self, episodes: Sequence[Episode]) -> list[np.ndarray]:
         if self.state_rep is None:
-            return [self.scaler.features(e.obs) for e in episodes]
-        encoded = self.state_rep.encode(episodes)
-        if not self.config.observation_input:
+            encoded = [self.scaler.features(e.obs) for e in episodes]
+        else:
+            encoded = self.state_rep.encode(episodes)
+            if self.config.observation_input:
+                measured = [self.scaler.features(e.obs) for e in episodes]
+                encoded = [np.concatenate([z, m], axis=1) for z, m in zip(encoded, measured, strict=True)]
+        if self.config.incremental_step is None:
             return encoded
-        measured = [self.scaler.features(e.obs) for e in episodes]
-        return [np.concatenate([z, m], axis=1) for z, m in zip(encoded, measured, strict=True)]
+        return [np.concatenate([z, previous_intensities(e.actions)], axis=1)
+                for z, e in zip(encoded, episodes, strict=True)]  # fmt: skip
+
+    def _critic_actions(self, episode: Episode) -> np.ndarray:
+        """The policy outputs that asked for the episode's delivered intensities (incremental action)."""
+        assert self.config.incremental_step is not None
+        return increment_codes(episode.actions, self.config.incremental_step)
 
     def learn(self) -> dict[str, float]:
         """Train the GRU, rebuild the temporary buffer, run the SAC updates; mean metrics of the phase.
@@ -203,8 +224,9 @@ class SACGRUAgent:
                 episodes, c.gru_epochs, c.gru_bptt_steps, c.gru_batch_episodes, self.torch_rng,
                 episodes_per_epoch=c.gru_episodes_per_epoch,
             )  # fmt: skip
+        critic_actions = None if c.incremental_step is None else self._critic_actions
         buffer = build_flat_buffer(episodes, self._encode, self.scaler, c.her, c.error_input, self.action_mask,
-                                   her_offset_steps=c.her_offset_steps)  # fmt: skip
+                                   her_offset_steps=c.her_offset_steps, critic_actions=critic_actions)  # fmt: skip
         metrics["charts/buffer_transitions"] = float(len(buffer))
         if len(buffer) >= self.config.batch_size and self.config.updates_per_episode > 0:
             update_start = time.perf_counter()

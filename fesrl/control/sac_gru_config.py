@@ -72,6 +72,10 @@ class SACGRUConfig:
     gru_episodes_per_epoch: int | None = None
     """At most this many stored episodes (drawn at random) per GRU epoch; None: all of them. Bounds the learning
     phase's GRU cost, which otherwise grows with the buffer (docs/notes.md, "SAC-GRU")."""
+    incremental_step: float | None = None
+    """None: the policy sets each channel's intensity (the paper). A number in (0, 1]: the policy sets its change,
+    at most this much per action (``fesrl.control.incremental``; the stimulator's 2 /s slew at 10 Hz is 0.2), and the
+    networks also see the intensity delivered at the previous action. Not with an ``action_pattern``."""
     warmup_episodes: int = 2
     """First episodes explored with uniform random actions instead of the policy."""
     seed: int = 0
@@ -97,6 +101,14 @@ class SACGRUConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int | float) or not np.isfinite(value) or value < 0:
                 raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+        step = self.incremental_step
+        if step is not None:
+            if isinstance(step, bool) or not isinstance(step, int | float) or not 0.0 < step <= 1.0:
+                raise ValueError(f"incremental_step must be null or a number in (0, 1], got {step!r}")
+            if self.action_pattern is not None:
+                pattern = self.action_pattern
+                raise ValueError(f"incremental_step={step} does not combine with action_pattern={pattern!r} "
+                                 "(a masked channel's change has no meaning); use one")  # fmt: skip
         if not np.isfinite(self.target_entropy_per_channel):
             raise ValueError(f"target_entropy_per_channel must be finite, got {self.target_entropy_per_channel}")
         if self.gru_episodes_per_epoch is not None and self.gru_episodes_per_epoch <= 0:

@@ -38,7 +38,8 @@ VARIANT_KEYS = frozenset({
     "controller.agent.her", "controller.agent.action_pattern", "controller.agent.observation_input",
     "controller.agent.error_input", "controller.agent.target_entropy_per_channel", "controller.agent.use_gru",
     "controller.agent.her_offset_steps", "controller.agent.smooth_temporal", "controller.agent.smooth_spatial",
-    "controller.agent.smooth_sigma", "stimulator.device", "stimulator.modulation", "stimulator.max_slew_per_s",
+    "controller.agent.smooth_sigma", "controller.agent.incremental_step", "stimulator.device",
+    "stimulator.modulation", "stimulator.max_slew_per_s",
     "controller.tune.tv_weight", "controller.derivative_filter_s", "controller.train.person", "person", "profile",
 })  # fmt: skip
 """Overridden settings that make a run a variant of its controller (``variant``), with every ``person.*`` key.
