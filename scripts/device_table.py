@@ -33,10 +33,20 @@ DEVICES = ("ideal", "rehastim1", "rehastim2")
 MODULATIONS = ("current", "pulse_width", "charge")
 
 
+IDENTITY = "current = charge"
+"""The ideal device on the person's reference channel gives the person the gate's intensity under either
+modulation (``fesrl.envs.stimulation.SimulatedStimulator.is_identity``): one physics, one row."""
+
+
 def device_of(config: dict) -> tuple[str, str]:
-    """``(device, modulation)`` of a run's resolved config (null device: ideal, a simulated scenario's)."""
+    """``(device, modulation)`` of a run's resolved config (null device: ideal, a simulated scenario's; the ideal
+    device's ``current`` and ``charge`` on the reference channel, no range set: ``IDENTITY``)."""
     stimulator = config.get("stimulator") or {}
-    return str(stimulator.get("device") or "ideal"), str(stimulator.get("modulation") or "current")
+    device, modulation = str(stimulator.get("device") or "ideal"), str(stimulator.get("modulation") or "current")
+    on_reference = all(stimulator.get(key) is None for key in ("current_min_ma", "current_max_ma", "pulse_width_us"))
+    if device == "ideal" and modulation in ("current", "charge") and on_reference:
+        return device, IDENTITY
+    return device, modulation
 
 
 def run_dirs(path: Path) -> list[Path]:

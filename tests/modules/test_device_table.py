@@ -48,3 +48,14 @@ def test_seeds_of_the_nominal_person_keep_the_plain_table(device_table, tmp_path
     assert [(r["device"], r["runs"]) for r in rows] == [("ideal", 1), ("rehastim1", 2)]
     text = device_table.markdown(rows)
     assert "| seeds |" in text and "| pid (shipped) | rehastim1 | charge | `ramp` | 2 | 2.00 (1.00-3.00) |" in text
+
+
+def test_the_ideal_devices_current_and_charge_on_the_reference_channel_are_one_row(device_table, tmp_path):
+    write_run(tmp_path, "charge", {"name": "nominal"}, seed=0, rmse=1.0, device="ideal")
+    write_run(tmp_path, "current", {"name": "nominal"}, seed=1, rmse=2.0, device="ideal")
+    config = tmp_path / "current" / "config.yaml"
+    config.write_text(config.read_text().replace("modulation: charge", "modulation: current"))
+    (row,) = device_table.table([str(tmp_path)])
+    assert row["modulation"] == "current = charge" and row["seeds"] == [0, 1]
+    assert device_table.device_of({"stimulator": {"device": "ideal", "modulation": "current", "current_min_ma": 12}})[
+        1] == "current"  # another range than the reference: the device model is not the identity
