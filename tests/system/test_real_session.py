@@ -386,7 +386,9 @@ def test_identification_through_the_devices_recovers_the_emulated_persons_arm(tm
             fit = record_staircase_and_identify(cfg, env, tmp_path)
     arm = nominal_person().arm
     assert fit.recruitable_fraction == pytest.approx(arm.reachable_fraction, rel=0.1)
-    assert fit.recruitment_threshold == pytest.approx(arm.recruitment.threshold, abs=0.03)
+    # The client's lowest pulse, 14 mA, is 0.13 on the person's reference: the threshold at 10 mA (0) is extrapolated
+    # from the staircase, and moves by a few hundredths with the real-time readings (0.041 on a loaded machine).
+    assert fit.recruitment_threshold == pytest.approx(arm.recruitment.threshold, abs=0.05)
     assert fit.rmse_deg < 2.0
     # The client's intensities taken as the person's (the old inverted range): 0.3 of 14-40 mA is 21 mA, 0.37 on
     # the person's 10-40 mA; the true person misfits them.
