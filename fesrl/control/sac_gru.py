@@ -158,7 +158,8 @@ class SACGRUAgent:
         if self.config.incremental_step is not None:  # the output is a change on the last delivered intensity
             intensity = incremental_intensity(self._last_delivered, intensity, self.config.incremental_step)
             self._last_delivered = intensity  # until observe() says what was delivered
-        self._pending, self._pending_observed = (features, torch.from_numpy(intensity.astype(np.float32))), False
+            action = torch.from_numpy(intensity.astype(np.float32))
+        self._pending, self._pending_observed = (features, action), False
         return intensity
 
     def _warn_unobserved(self) -> None:
