@@ -5,6 +5,10 @@ a ``KeyboardInterrupt``, so the code that already stops stimulation, finishes MC
 consistent on Ctrl-C does the same for it; ``fesrl.cli`` turns it into one line on stderr and exit code 143.
 A second SIGTERM while that shutdown runs is ignored (it would cut the clean-up short). ``deferred`` holds both
 signals back during short critical sections (a checkpoint and its training log), so that they are written together.
+``uninterrupted`` is the cheap form for writes that must not be torn (an MCAP step or chunk, ``fesrl.logging``): a
+signal's exception waits until the block ends, while what a handler does besides raising (stopping stimulation) still
+happens at once. An exception raised between two of mcap's writes loses the chunk it was writing: the writer empties
+its chunk buffer before the chunk reaches the file, so the summary would index a chunk with no messages.
 """
 
 from __future__ import annotations
@@ -27,6 +31,46 @@ class Terminated(KeyboardInterrupt):
 
 
 _terminating = False
+_MAIN_THREAD_ID = threading.main_thread().ident
+
+
+class _Hold:
+    """How many ``uninterrupted`` blocks the main thread is in, and the first exception a signal raised meanwhile."""
+
+    depth = 0
+    pending: BaseException | None = None
+
+
+def raise_unless_held(error: BaseException) -> None:
+    """For a signal handler: raise ``error`` now, or, inside ``uninterrupted``, when the outermost block ends."""
+    if _Hold.depth > 0:
+        if _Hold.pending is None:
+            _Hold.pending = error
+        return
+    raise error
+
+
+class uninterrupted:  # lower case: used like contextlib.suppress, ``with uninterrupted():``
+    """Inside, a signal's exception (``KeyboardInterrupt``, ``Terminated``, ``stop_on_signals``' ``SystemExit``)
+    waits until the outermost block ends, and is raised then. Two counter updates: cheap enough for every logged
+    step. Only handlers that call ``raise_unless_held`` wait (this module's, and ``fesrl.stim.signals``'); Python's
+    default SIGINT handler does not, so ``raise_on_sigterm`` replaces it. A no-op outside the main thread (signals
+    are handled there)."""
+
+    __slots__ = ("_counted",)
+
+    def __enter__(self) -> None:
+        self._counted = threading.get_ident() == _MAIN_THREAD_ID
+        if self._counted:
+            _Hold.depth += 1
+
+    def __exit__(self, *exc_info: object) -> None:
+        if not self._counted:
+            return
+        _Hold.depth -= 1
+        if _Hold.depth == 0 and _Hold.pending is not None:
+            error, _Hold.pending = _Hold.pending, None
+            raise error
 
 
 def terminate() -> NoReturn:
@@ -37,15 +81,24 @@ def terminate() -> NoReturn:
 
 
 def _on_sigterm(signum: int, frame: object) -> None:
+    global _terminating
     if not _terminating:  # a second SIGTERM while shutting down is ignored: let the clean-up finish
-        terminate()
+        _terminating = True
+        raise_unless_held(Terminated())
+
+
+def _on_sigint(signum: int, frame: object) -> None:
+    raise_unless_held(KeyboardInterrupt())
 
 
 def raise_on_sigterm() -> None:
-    """From now on SIGTERM raises ``Terminated`` in the main thread (once). Main thread only."""
+    """From now on SIGTERM raises ``Terminated`` in the main thread (once), and SIGINT's ``KeyboardInterrupt`` (if
+    Python's default handler had it) waits out an ``uninterrupted`` block. Main thread only."""
     global _terminating
     _terminating = False
     signal.signal(signal.SIGTERM, _on_sigterm)
+    if signal.getsignal(signal.SIGINT) is signal.default_int_handler:  # not SIG_IGN (a background job)
+        signal.signal(signal.SIGINT, _on_sigint)
 
 
 @contextlib.contextmanager
@@ -59,16 +112,18 @@ def sigterm_raises() -> Iterator[None]:
         yield
         return
     previous = signal.getsignal(signal.SIGTERM)
+    previous_sigint = signal.getsignal(signal.SIGINT)
     if previous is not _on_sigterm:
         raise_on_sigterm()
     try:
         yield
     finally:
         signal.signal(signal.SIGTERM, previous)
+        signal.signal(signal.SIGINT, previous_sigint)
 
 
 def _ours(signum: int, handler: Any) -> bool:
-    return (signum == signal.SIGINT and handler is signal.default_int_handler) or handler is _on_sigterm
+    return (signum == signal.SIGINT and handler in (signal.default_int_handler, _on_sigint)) or handler is _on_sigterm
 
 
 @contextlib.contextmanager

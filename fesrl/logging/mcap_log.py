@@ -14,6 +14,10 @@ safe once a later write (or ``flush()``) finds its chunk older than the limit, s
 while the loop writes at 2 Hz or more. Size overhead against one 1 MiB zstd chunk per 20 s (3000 steps of
 2 channels and 6 muscles, random values): +1 % at 50 Hz, +18 % at 10 Hz; fixed 4 KiB chunks +30 %, no
 compression +180 %.
+
+Signal safety: a step, a sensor reading, a flush and the summary are each written ``uninterrupted``
+(``fesrl.termination``): a SIGTERM or Ctrl-C raised between two of mcap's writes would lose the chunk in
+progress (mcap empties its chunk buffer before the chunk reaches the file) or tear a record or a step.
 """
 
 from __future__ import annotations
@@ -29,6 +33,8 @@ from typing import Any, Protocol
 
 import numpy as np
 from mcap.writer import CompressionType, Writer
+
+from fesrl.termination import uninterrupted
 
 STATE_TOPIC = "/fes/state"
 STIMULATION_TOPIC = "/fes/stimulation"
@@ -243,15 +249,16 @@ class EpisodeWriter:
             tuple(measured), tuple(channel_names), tuple(muscle_names), tuple(reward_terms), "current_ma" in stim,
             "pulse_width_us" in stim,
         )
-        self._check_layout(layout)
         stim_msg = {**stim, "channel_names": list(channel_names)}
         muscle_msg = {**muscle, "muscle_names": list(muscle_names)}
         state = {"measured": {k: float(v) for k, v in measured.items()}, "target": float(target)}
         reward = {"total": float(reward_total), "terms": {k: float(v) for k, v in reward_terms.items()}}
-        for topic, message in zip(STEP_TOPICS, (state, stim_msg, muscle_msg, reward), strict=True):
-            self._add(topic, time_s, self._step, message)
-        self._step += 1
-        self._maybe_flush()
+        with uninterrupted():  # the schemas and all four topics or none, and no chunk lost to a signal
+            self._check_layout(layout)
+            for topic, message in zip(STEP_TOPICS, (state, stim_msg, muscle_msg, reward), strict=True):
+                self._add(topic, time_s, self._step, message)
+            self._step += 1
+            self._maybe_flush()
 
     def write_sensor(self, time_s: float, values: Mapping[str, float]) -> None:
         """Writes one raw hardware reading on ``/fes/sensor``, at the sensor's own rate.
@@ -261,12 +268,13 @@ class EpisodeWriter:
             values: Readings by name with units in the names, e.g. ``imu_pitch_deg``, ``emg_mv``.
         """
         self._check_open()
-        if SENSOR_TOPIC not in self._channel_ids:
-            number_map = {"type": "object", "additionalProperties": {"type": "number"}}
-            self._register(SENSOR_TOPIC, _object_schema({"values": number_map}))
-        self._add(SENSOR_TOPIC, time_s, self._sensor_count, {"values": {k: float(v) for k, v in values.items()}})
-        self._sensor_count += 1
-        self._maybe_flush()
+        with uninterrupted():
+            if SENSOR_TOPIC not in self._channel_ids:
+                number_map = {"type": "object", "additionalProperties": {"type": "number"}}
+                self._register(SENSOR_TOPIC, _object_schema({"values": number_map}))
+            self._add(SENSOR_TOPIC, time_s, self._sensor_count, {"values": {k: float(v) for k, v in values.items()}})
+            self._sensor_count += 1
+            self._maybe_flush()
 
     def _maybe_flush(self) -> None:
         now = self._clock()
@@ -277,8 +285,9 @@ class EpisodeWriter:
 
     def flush(self) -> None:
         """Closes the open chunk and hands everything written so far to the OS (no fsync)."""
-        self._writer.flush()
-        self._unflushed_since = None
+        with uninterrupted():
+            self._writer.flush()
+            self._unflushed_since = None
 
     def close(self) -> None:
         """Writes the summary (mcap ``finish()``) and closes the file; safe to call twice."""
@@ -286,6 +295,7 @@ class EpisodeWriter:
             return
         self._closed = True
         try:
-            self._writer.finish()
+            with uninterrupted():
+                self._writer.finish()
         finally:
             self._file.close()

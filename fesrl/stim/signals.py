@@ -9,6 +9,7 @@ from collections.abc import Iterator
 from typing import Any, Protocol
 
 from fesrl.stim.errors import StimulatorError
+from fesrl.termination import raise_unless_held
 
 _log = logging.getLogger(__name__)
 
@@ -24,7 +25,8 @@ def stop_on_signals(
     """While inside, SIGINT and SIGTERM first stop ``stimulator``, then raise in the main thread.
 
     SIGINT raises ``KeyboardInterrupt`` and SIGTERM ``SystemExit(128 + signum)``, so the caller's ``finally``
-    blocks (log files, ``close()``) still run. The previous handlers come back on exit. Main thread only.
+    blocks (log files, ``close()``) still run; the stop is at once, the raise waits out an ``uninterrupted`` write
+    (``fesrl.termination``), so no log is torn. The previous handlers come back on exit. Main thread only.
     """
 
     def handler(signum: int, frame: object) -> None:
@@ -32,9 +34,7 @@ def stop_on_signals(
             stimulator.stop()
         except StimulatorError as exc:
             _log.error("stop on signal %d failed: %s", signum, exc)
-        if signum == signal.SIGINT:
-            raise KeyboardInterrupt
-        raise SystemExit(128 + signum)
+        raise_unless_held(KeyboardInterrupt() if signum == signal.SIGINT else SystemExit(128 + signum))
 
     previous: dict[int, Any] = {}
     try:

@@ -5,13 +5,16 @@ from __future__ import annotations
 import math
 import os
 import re
+import signal
 from pathlib import Path
 
 import numpy as np
 import pytest
+from mcap.reader import make_reader
 
 from fesrl.logging.mcap_log import STATE_TOPIC, EpisodeWriter
 from fesrl.logging.mcap_read import EpisodeLogError, read_episode
+from fesrl.termination import raise_on_sigterm
 
 CHANNELS = ["biceps", "triceps"]
 MUSCLES = ["BIClong", "BICshort", "TRIlong"]
@@ -187,3 +190,42 @@ def test_every_truncation_recovers_a_prefix_of_whole_steps(tmp_path: Path) -> No
         recovered.append(n_steps)
     assert recovered == sorted(recovered) and 0 < max(recovered) <= 12
     assert len(set(recovered)) > 6
+
+
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
+def test_a_signal_while_a_chunk_is_written_loses_no_step(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                                         signum: int) -> None:  # fmt: skip
+    """A real signal sent to this process while mcap compresses a chunk (after it emptied its chunk buffer): the
+    exception comes after the chunk is on disk, and the finished file holds every step written (CI saw 0)."""
+    import mcap.writer
+
+    real_compress = mcap.writer.zstandard.compress
+    sent: list[int] = []
+
+    def compress_and_signal(data: bytes) -> bytes:
+        if not sent:
+            sent.append(signum)
+            os.kill(os.getpid(), signum)  # the handler runs at the next bytecode, inside mcap's finalize
+        return real_compress(data)
+
+    monkeypatch.setattr(mcap.writer.zstandard, "compress", compress_and_signal)
+    previous = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    raise_on_sigterm()
+    rng = np.random.default_rng(5)
+    steps = [step_kwargs(i, rng) for i in range(7)]
+    path = tmp_path / "signalled.mcap"
+    try:
+        with pytest.raises(KeyboardInterrupt), EpisodeWriter(path, METADATA) as writer:
+            for i, kwargs in enumerate(steps):
+                writer.write_step(i * 0.1, **kwargs)
+            writer.flush()  # the signal lands in here; nothing after it runs
+            writer.write_step(0.7, **step_kwargs(7, rng))
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+    assert sent == [signum]
+    episode = read_episode(path)
+    assert episode.complete
+    assert_steps_equal(episode, steps)
+    with open(path, "rb") as f:  # the seeking reader (the summary's chunk index), as the CI test reads it
+        assert sum(1 for _ in make_reader(f).iter_messages()) == 4 * len(steps)

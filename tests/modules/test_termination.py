@@ -9,15 +9,17 @@ from collections.abc import Iterator
 
 import pytest
 
-from fesrl.termination import Terminated, deferred, raise_on_sigterm
+from fesrl.stim.signals import stop_on_signals
+from fesrl.termination import Terminated, deferred, raise_on_sigterm, uninterrupted
 
 
 @pytest.fixture
 def sigterm_raises() -> Iterator[None]:
-    previous = signal.getsignal(signal.SIGTERM)
+    previous = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
     raise_on_sigterm()
     yield
-    signal.signal(signal.SIGTERM, previous)
+    for signum, handler in previous.items():
+        signal.signal(signum, handler)
 
 
 def test_sigterm_raises_terminated_a_keyboard_interrupt_once(sigterm_raises: None) -> None:
@@ -63,3 +65,38 @@ def test_a_launched_job_gets_terminated_on_sigterm_and_the_launchers_handler_bac
         assert signal.getsignal(signal.SIGTERM) is signal.SIG_IGN
     finally:
         signal.signal(signal.SIGTERM, previous)
+
+
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
+def test_uninterrupted_holds_the_exception_to_the_end_of_the_outermost_block(sigterm_raises: None, signum: int) -> None:
+    reached: list[str] = []
+    with pytest.raises(KeyboardInterrupt):
+        with uninterrupted():
+            with uninterrupted():
+                os.kill(os.getpid(), signum)
+                reached.append("inner")
+            reached.append("outer")
+    assert reached == ["inner", "outer"]
+    if signum == signal.SIGINT:  # nothing left pending: the next block runs through
+        with uninterrupted():
+            reached.append("again")
+        assert reached[-1] == "again"
+
+
+class Recorder:
+    def __init__(self) -> None:
+        self.stops: list[float] = []
+
+    def stop(self) -> None:
+        self.stops.append(time.monotonic())
+
+
+def test_stop_on_signals_stops_at_once_and_raises_after_an_uninterrupted_write() -> None:
+    """The stimulator is stopped inside the block (no waiting for a log write); only the exception waits."""
+    stimulator = Recorder()
+    stopped_inside = False
+    with pytest.raises(SystemExit) as ended, stop_on_signals(stimulator):
+        with uninterrupted():
+            os.kill(os.getpid(), signal.SIGTERM)
+            stopped_inside = len(stimulator.stops) == 1
+    assert stopped_inside and ended.value.code == 128 + signal.SIGTERM
