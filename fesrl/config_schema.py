@@ -229,10 +229,13 @@ class IdentificationConfig:
 
 @dataclass
 class FinetuneConfig:
-    """``scenario.finetune``: SAC-GRU's episodes on the person (count, s each)."""
+    """``scenario.finetune``: SAC-GRU's episodes on the person (count, s each) and how it learns from them
+    (``fesrl.control.finetuning``)."""
 
     episodes: int = at_least(0)
     episode_s: float = positive()
+    updates_per_episode: int | None = at_least(0, None)
+    pretraining_episodes_kept: int | None = at_least(0, None)
 
 
 @dataclass

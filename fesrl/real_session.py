@@ -36,6 +36,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from fesrl.config import drives_device
 from fesrl.control.base import Controller
+from fesrl.control.finetuning import start_finetuning
 from fesrl.envs.fes_env import FesEnv
 from fesrl.envs.identification import ArmFit, identify_arm
 from fesrl.envs.scenarios import make_env, scenario_defaults
@@ -257,6 +258,10 @@ def pretrain_and_finetune(cfg: DictConfig, fit: ArmFit, env: FesEnv, run_dir: Pa
         agent.save(run_dir / "checkpoints" / "pretrained.pt")
         record_progress(run_dir, prepared=True)
     finetune_episodes = int(cfg.scenario.finetune.episodes)
+    settings = cfg.scenario.finetune
+    start_finetuning(agent, updates_per_episode=settings.updates_per_episode,
+                     pretraining_episodes_kept=settings.pretraining_episodes_kept,
+                     first_finetuning_episode=agent.episodes_done == pretrain_episodes)  # fmt: skip
     left = pretrain_episodes + finetune_episodes - agent.episodes_done
     print(f"fine-tuning on the person: {left} of {finetune_episodes} episodes of {env.episode_s:.0f} s")
     first = finetune_episodes - left + 1

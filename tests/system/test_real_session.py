@@ -336,6 +336,24 @@ def test_a_simulated_session_runs_the_same_recipe_on_a_drawn_person_without_devi
     assert not progress["imu_alignment"]  # no IMUs to calibrate
 
 
+def test_fine_tuning_on_the_persons_episodes_alone_with_its_own_updates(tmp_path):
+    """``scenario.finetune.pretraining_episodes_kept=0 updates_per_episode=7``: from the first episode on the person
+    the replay holds the person's episodes only (30 steps and their hindsight copies each), and each fine-tuning
+    episode adds 7 SAC updates where pre-training added 20."""
+    run_dir = tmp_path / "run"
+    args = [*FESRL, "run", "scenario=real", "stimulator=sim", "person=population", "person.seed=1003", *SHORT_SESSION,
+            "controller.agent.batch_size=16", "scenario.finetune.updates_per_episode=7",
+            "scenario.finetune.pretraining_episodes_kept=0", f"task.trajectory={trajectory_csv(tmp_path, 3.0)}",
+            f"hydra.run.dir={run_dir}"]  # fmt: skip
+    proc = subprocess.run(args, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    history = json.loads((run_dir / "metrics.json").read_text())["train"]["history"]
+    buffer = [row["charts/buffer_transitions"] for row in history]
+    updates = np.diff([0.0] + [row["charts/sac_updates"] for row in history]).tolist()
+    assert buffer == [80.0, 160.0, 60.0, 120.0]  # 40-step pre-training episodes, then 30-step ones on the person
+    assert updates == [20.0, 20.0, 7.0, 7.0]
+
+
 @pytest.mark.parametrize("protocol", ["rehastim2"])
 def test_a_key_on_the_terminal_stops_stimulation(protocol, emulator, tmp_path):
     """The operator presses q on the controlling terminal (a real pty as the client's stdin)."""

@@ -36,4 +36,6 @@ identification:
 finetune:
   episodes: 5                # SAC-GRU episodes on the person after pre-training (controller.train.episodes)
   episode_s: 90.0
+  updates_per_episode: null  # SAC updates after each episode on the person; null: controller.agent.updates_per_episode
+  pretraining_episodes_kept: null  # pre-training episodes left in the replay when fine-tuning starts; null: all
 test_trajectories: [ramp, square_70_20]
