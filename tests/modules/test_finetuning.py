@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fesrl.control.finetuning import start_finetuning
 from fesrl.control.episode import Episode
+from fesrl.control.finetuning import start_finetuning
 from fesrl.control.sac_gru import SACGRUAgent
 from fesrl.control.sac_gru_config import SACGRUConfig
 from fesrl.envs.tasks import arm_task
