@@ -306,7 +306,9 @@ class TrainConfig:
 
     episodes: int = at_least(1)
     checkpoint_every: int = at_least(1)
-    person: str | None = choice(None, None, "population")
+    person: str | None = choice(None, None, "population", "self")
+    """``population``: every episode on a freshly drawn person; ``self``: a simulated session's pre-training on its
+    own simulated person (the oracle, ``fesrl.real_session.pretraining_env``); null: ``person``."""
 
 
 def agent_schema() -> type:

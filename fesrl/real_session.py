@@ -42,7 +42,7 @@ from fesrl.envs.identification import ArmFit, identify_arm
 from fesrl.envs.scenarios import make_env, scenario_defaults
 from fesrl.envs.tasks import arm_task
 from fesrl.logging.run_record import RunRecord, TrainingLog, read_record, write_json_atomic, write_record
-from fesrl.runner.build import env_kwargs, envs_across_persons, load_sac, model_scenario, new_sac
+from fesrl.runner.build import SELF, env_kwargs, envs_across_persons, load_sac, model_scenario, new_sac
 from fesrl.runner.controllers import controller_kind
 from fesrl.runner.episodes import logged_episode, run_metadata
 from fesrl.runner.evaluation import evaluate, results_table
@@ -220,13 +220,24 @@ def prepare_pid(cfg: DictConfig, fit: ArmFit, run_dir: Path, progress: SessionPr
     return record
 
 
+def pretraining_env(cfg: DictConfig, fit: ArmFit, plant: Any) -> FesEnv:
+    """Where SAC-GRU pre-trains: the fitted model of the person through the session's device model; with
+    ``controller.train.person=self`` (a simulated session only), the simulated person itself through the same device
+    model: the oracle that knows the person, against which the sim-to-real gap is measured."""
+    if cfg.controller.train.get("person") != SELF or drives_device(cfg):  # hardware: refused by check_real
+        return make_env(model_scenario(cfg), **model_env_kwargs(cfg, fit, plant))
+    oracle = make_env(model_scenario(cfg), **{**env_kwargs(cfg), **session_device(plant)})
+    print(f"pre-training on the simulated person {oracle.plant.person.name} itself (controller.train.person=self)")
+    return oracle
+
+
 def pretrain_and_finetune(cfg: DictConfig, fit: ArmFit, env: FesEnv, run_dir: Path) -> RunRecord:
     """SAC-GRU pre-trained on the fitted model, then fine-tuned on the person. A resumed session goes on from its
     ``checkpoints/latest.pt`` (pre-training or fine-tuning, wherever it stopped) with its training log."""
     import torch
 
     torch.set_num_threads(1)
-    model = make_env(model_scenario(cfg), **model_env_kwargs(cfg, fit, env.plant))
+    model = pretraining_env(cfg, fit, env.plant)
     across = envs_across_persons(cfg, model_env_kwargs(cfg, fit, env.plant), model_scenario(cfg))  # drawn persons
     pretrain_episodes = int(cfg.controller.train.episodes)
     history: dict[str, list[dict[str, float]]] = {"pretrain": [], "finetune": []}

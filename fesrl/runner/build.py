@@ -70,6 +70,11 @@ def training_person_seed(run_seed: int, episode: int) -> int:
     return TRAINING_PERSON_SEED_BASE + 10_000 * run_seed + episode
 
 
+SELF = "self"
+"""``controller.train.person=self``: pre-train on the run's own person; in a simulated session (``scenario=real
+stimulator=sim``) the simulated volunteer instead of the fitted model: the oracle of the sim-to-real gap."""
+
+
 def envs_across_persons(cfg: DictConfig, kwargs: dict[str, Any], scenario: str) -> Callable[[int], FesEnv] | None:
     """``controller.train.person=population``: for each training episode, ``scenario``'s env (``make_env`` with
     ``kwargs``) on a freshly drawn person of the population's ranges; ``kwargs``' single person values (e.g. an
@@ -77,7 +82,7 @@ def envs_across_persons(cfg: DictConfig, kwargs: dict[str, Any], scenario: str) 
     from fesrl.plants.person import preset_values
 
     choice = cfg.controller.train.get("person")
-    if choice is None:
+    if choice is None or choice == SELF:  # ``self``: the run's own person, as without it (a simulated scenario)
         return None
     ranges = preset_values(str(choice))
     seed = int(cfg.seed)

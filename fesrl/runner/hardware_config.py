@@ -27,6 +27,10 @@ def check_real(cfg: DictConfig) -> None:
     staircase_schedule(cfg)
     if not drives_device(cfg):
         return
+    if OmegaConf.select(cfg, "controller.train.person") == "self":
+        raise ConfigError("controller.train.person=self pre-trains on the simulated person of a simulated session "
+                          f"(stimulator=sim); stimulator={cfg.stimulator.name} drives a volunteer: use null or "
+                          "population")  # fmt: skip
     for key in ("stimulator.port", "scenario.sensor.upper_arm_port", "scenario.sensor.forearm_port"):
         value = OmegaConf.select(cfg, key)
         if not isinstance(value, str) or not value:

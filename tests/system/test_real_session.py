@@ -354,6 +354,23 @@ def test_fine_tuning_on_the_persons_episodes_alone_with_its_own_updates(tmp_path
     assert updates == [20.0, 20.0, 7.0, 7.0]
 
 
+def test_the_oracle_pre_trains_on_the_simulated_person_and_is_refused_on_hardware(tmp_path):
+    """``controller.train.person=self``: the simulated session's own person, not the fitted nominal model."""
+    run_dir = tmp_path / "run"
+    args = [*FESRL, "run", "scenario=real", "stimulator=sim", "person=population", "person.seed=1003", *SHORT_SESSION,
+            "controller.train.person=self", f"task.trajectory={trajectory_csv(tmp_path, 3.0)}",
+            f"hydra.run.dir={run_dir}"]  # fmt: skip
+    proc = subprocess.run(args, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "pre-training on the simulated person population-1003 itself" in proc.stdout
+    assert json.loads((run_dir / "metrics.json").read_text())["train"]["phases"] == {"pretrain": 2, "finetune": 2}
+    hardware = subprocess.run([*FESRL, "run", "scenario=real", "stimulator=rehastim1", "session.go_ahead=auto",
+                               "controller.train.person=self", f"hydra.run.dir={tmp_path / 'hw'}"],
+                              capture_output=True, text=True, stdin=subprocess.DEVNULL)  # fmt: skip
+    assert hardware.returncode == 2 and len(hardware.stderr.splitlines()) == 1, hardware.stderr
+    assert "controller.train.person=self" in hardware.stderr and "volunteer" in hardware.stderr
+
+
 @pytest.mark.parametrize("protocol", ["rehastim2"])
 def test_a_key_on_the_terminal_stops_stimulation(protocol, emulator, tmp_path):
     """The operator presses q on the controlling terminal (a real pty as the client's stdin)."""
