@@ -70,7 +70,7 @@ def composed(*overrides: str):
     ("scenario.env.control_period_s=???", "scenario.env.control_period_s must be set"),
     ("progress=1", "progress=1 must be true or false"),  # a bool field would have taken 1 (and 2) as true
     ("scenario.env.error_scale=inf", "scenario.env.error_scale=inf must be finite"),
-    ("controller.train.person=everyone", "controller.train.person='everyone' is not one of null, population"),
+    ("controller.train.person=everyone", "controller.train.person='everyone' is not one of null, population, self"),
     ("stimulator.max_slew_per_s=-1", "stimulator.max_slew_per_s=-1.0 must be > 0.0"),
 ])  # fmt: skip
 def test_check_schema_refuses_what_the_types_let_through(override: str, says: str) -> None:
