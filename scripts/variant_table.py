@@ -73,9 +73,9 @@ def main(argv: list[str] | None = None) -> int:
     missing = [row["run"] for rows in runs.values() for row in rows if set(row["tests"]) != set(tests)]
     if missing:
         parser.error(f"{missing[0]} lacks some of the tests {tests}")
-    print("\n".join(table(runs, tests)))
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(runs, indent=2) + "\n")
+    args.out.write_text(json.dumps(runs, indent=2) + "\n")  # before printing: a closed pipe loses nothing
+    print("\n".join(table(runs, tests)))
     return 0
 
 
