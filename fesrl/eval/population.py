@@ -35,6 +35,10 @@ NOMINAL_FACTOR = 1.25
 """The target: fine-tuned RMSE within this factor of its own on ``person=nominal`` (issue 15)."""
 
 
+FINETUNE_VARIANTS = ("updates_per_episode", "pretraining_episodes_kept")
+"""``scenario.finetune`` settings that, set, make a run a variant of the recipe rather than one of its roles."""
+
+
 def _select(config: Mapping[str, Any], dotted: str) -> Any:
     node: Any = config
     for part in dotted.split("."):
@@ -44,15 +48,20 @@ def _select(config: Mapping[str, Any], dotted: str) -> Any:
 
 def role(evaluation: Evaluation) -> str | None:
     """The evaluation's role in a population evaluation (``ROLES``), or None when it is not one: not a simulated
-    session (``scenario=real stimulator=sim``), or an SAC evaluation of another checkpoint than a session's
-    pre-trained one."""
+    session (``scenario=real stimulator=sim``), an SAC evaluation of another checkpoint than a session's
+    pre-trained one, or a variant of the recipe (the oracle, ``controller.train.person=self``, or a
+    ``FINETUNE_VARIANTS`` setting)."""
     config = evaluation.config
     if _select(config, "scenario.name") != "real" or _select(config, "stimulator.port") is not None:
         return None
     command, kind = _select(config, "command"), _select(config, "controller.kind")
     if kind == "pid":
         return PID_FIT if command == "run" or _select(config, "controller.gains") else PID_SHIPPED
-    across = _select(config, "controller.train.person") is not None
+    trained_on = _select(config, "controller.train.person")
+    finetune = _select(config, "scenario.finetune") or {}
+    if trained_on not in (None, "population") or any(finetune.get(k) is not None for k in FINETUNE_VARIANTS):
+        return None  # the oracle (self) and the fine-tuning variants are not the recipe: scripts/variant_table.py
+    across = trained_on == "population"
     if command == "run":
         return ACROSS_FINETUNED if across else FINETUNED
     checkpoint = str(_select(config, "controller.checkpoint") or "")

@@ -61,6 +61,13 @@ def test_runs_outside_a_simulated_session_have_no_role() -> None:
     assert [role(evaluation(c, 1.0)) for c in (hardware, vertical, other_checkpoint)] == [None, None, None]
 
 
+def test_the_oracle_and_the_fine_tuning_variants_are_not_the_recipes_roles() -> None:
+    oracle = config("1003", "run", "sac", train={"person": "self"})
+    kept = {**config("1003", "run", "sac"), "scenario": {"name": "real", "finetune": {"pretraining_episodes_kept": 0}}}
+    recipe = {**config("1003", "run", "sac"), "scenario": {"name": "real", "finetune": {"updates_per_episode": None}}}
+    assert [role(evaluation(c, 1.0)) for c in (oracle, kept, recipe)] == [None, None, FINETUNED]
+
+
 def test_persons_are_named_and_ordered_nominal_first_then_by_seed() -> None:
     assert person_id(evaluation(config("1003", "run", "sac"), 1.0)) == "population-1003"
     assert person_id(evaluation(config("nominal", "run", "sac"), 1.0)) == "nominal"
