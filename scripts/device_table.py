@@ -29,6 +29,8 @@ from pathlib import Path
 
 import yaml
 
+from fesrl.eval.population import person_label
+
 DEVICES = ("ideal", "rehastim1", "rehastim2")
 MODULATIONS = ("current", "pulse_width", "charge")
 
@@ -54,13 +56,6 @@ def run_dirs(path: Path) -> list[Path]:
     return sorted(p.parent for p in path.rglob("metrics.json") if (p.parent / "config.yaml").is_file())
 
 
-def person_of(config: dict) -> str:
-    """The run's person: ``nominal``, or ``population-K`` for a drawn one."""
-    person = config.get("person") or {}
-    name = str(person.get("name") or "nominal")
-    return f"{name}-{person['seed']}" if name == "population" else name
-
-
 def evaluations(run_dir: Path) -> list[tuple[str, str, str, str, tuple[str, int], dict]]:
     """``(controller, device, modulation, trajectory, (person, seed), metrics)`` of a run's evaluations: its
     controller's, and the shipped PID's that a learning run evaluates beside it (``baseline_pid``), on the same
@@ -72,7 +67,7 @@ def evaluations(run_dir: Path) -> list[tuple[str, str, str, str, tuple[str, int]
     name = str(record["controller"])
     if kind == "pid":
         name = "pid (tuned)" if record.get("command") == "run" or config["controller"].get("gains") else "pid (shipped)"
-    unit = (person_of(config), int(record["seed"]))
+    unit = (person_label(config), int(record["seed"]))
     rows = [(name, device, modulation, t, unit, m) for t, m in (record.get("eval") or {}).items()]
     rows += [("pid (shipped)", device, modulation, t, unit, m)
              for t, m in (record.get("baseline_pid") or {}).items()]  # fmt: skip

@@ -18,12 +18,7 @@ from pathlib import Path
 
 import yaml
 
-
-def person_of(config: dict) -> str:
-    """``nominal`` or ``population-K``."""
-    person = config.get("person") or {}
-    name = str(person.get("name") or "nominal")
-    return f"population-{person['seed']}" if name == "population" else name
+from fesrl.eval.population import person_label
 
 
 def read_run(path: Path) -> dict:
@@ -31,7 +26,7 @@ def read_run(path: Path) -> dict:
     config = yaml.safe_load((path / "config.yaml").read_text())
     evaluation = json.loads((path / "metrics.json").read_text()).get("eval") or {}
     tests = {name: {"rmse": m["rmse"], "tv": m["stimulation_total_variation"]} for name, m in evaluation.items()}
-    return {"run": str(path), "person": person_of(config), "seed": int(config.get("seed", 0)), "tests": tests}
+    return {"run": str(path), "person": person_label(config), "seed": int(config.get("seed", 0)), "tests": tests}
 
 
 def parse_labelled(argument: str) -> tuple[str, Path]:

@@ -70,10 +70,16 @@ def role(evaluation: Evaluation) -> str | None:
     return None
 
 
+def person_label(config: Mapping[str, Any]) -> str:
+    """A resolved config's person: ``population-<seed>`` for a drawn one, else the preset's name (``nominal`` when
+    the config names none)."""
+    name = str(_select(config, "person.name") or "nominal")
+    return f"population-{_select(config, 'person.seed')}" if name == "population" else name
+
+
 def person_id(evaluation: Evaluation) -> str:
-    """The simulated person: ``population-<seed>`` for a drawn one, else the preset's name."""
-    name = str(_select(evaluation.config, "person.name"))
-    return f"population-{_select(evaluation.config, 'person.seed')}" if name == "population" else name
+    """The simulated person of an evaluation (``person_label`` of its config)."""
+    return person_label(evaluation.config)
 
 
 def person_order(persons: Sequence[str]) -> list[str]:
