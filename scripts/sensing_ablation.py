@@ -19,7 +19,6 @@ from __future__ import annotations
 import argparse
 import copy
 import json
-import os
 import subprocess
 import sys
 import tempfile
@@ -36,7 +35,7 @@ VARIANTS: dict[str, dict[str, float]] = {
     "none": {"delay_s": 0.0, "angle_noise_deg": 0.0, "bias_drift_deg_per_sqrt_s": 0.0, "gain_drift_per_min": 0.0},
 }
 """Sensing values (``person.sensing.*``) set to 0 in each variant."""
-KEPT_OVERRIDES = ("stimulator.", "scenario.", "seed=", "live.", "progress=")
+KEPT_OVERRIDES = ("stimulator.", "scenario.", "seed=")
 """The session's command-line overrides the evaluation repeats (its stimulator gate and device model, its seed)."""
 
 
@@ -67,7 +66,7 @@ def evaluate(run_dir: Path, preset: str, config_dir: Path, out_dir: Path) -> dic
             *session_overrides(run_dir), f"controller.checkpoint={run_dir / 'checkpoints' / 'latest.pt'}",
             f"person={preset}", f"hydra.searchpath=[file://{config_dir}]", f"hydra.run.dir={out_dir}",
             "live.enabled=false", "progress=false"]  # fmt: skip
-    proc = subprocess.run(args, capture_output=True, text=True, stdin=subprocess.DEVNULL, env=os.environ.copy())
+    proc = subprocess.run(args, capture_output=True, text=True, stdin=subprocess.DEVNULL)
     if proc.returncode != 0:
         raise SystemExit(f"sensing_ablation: fesrl eval failed on {preset}: {proc.stderr.strip()[-500:]}")
     results = json.loads((out_dir / "metrics.json").read_text())["eval"]

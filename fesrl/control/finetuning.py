@@ -36,6 +36,6 @@ def start_finetuning(
             raise ValueError(
                 f"scenario.finetune.pretraining_episodes_kept must be >= 0, got {pretraining_episodes_kept!r}"
             )
-        if first_finetuning_episode:
-            kept = agent.replay.episodes[len(agent.replay.episodes) - pretraining_episodes_kept :]
-            agent.replay.episodes = kept if pretraining_episodes_kept > 0 else []
+        if first_finetuning_episode:  # the newest ones: [len - k:], all of them when k >= len, none when k = 0
+            episodes = agent.replay.episodes
+            agent.replay.episodes = episodes[max(0, len(episodes) - pretraining_episodes_kept) :]
