@@ -13,6 +13,10 @@ from fesrl.config_schema import Range, RehaStimConfig
 
 _POSITIVE = Range(low=0.0, low_open=True)
 
+SELF = "self"
+"""``controller.train.person=self``: pre-train on the run's own person; in a simulated session (``scenario=real
+stimulator=sim``) the simulated volunteer instead of the fitted model: the oracle of the sim-to-real gap."""
+
 
 def drives_device(cfg: DictConfig) -> bool:
     """Whether ``cfg``'s stimulator group is a device driver (a RehaStim or its emulator, on a port), not a simulated

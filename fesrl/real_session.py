@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
-from fesrl.config import drives_device
+from fesrl.config import SELF, drives_device
 from fesrl.control.base import Controller
 from fesrl.control.finetuning import start_finetuning
 from fesrl.envs.fes_env import FesEnv
@@ -42,7 +42,7 @@ from fesrl.envs.identification import ArmFit, identify_arm
 from fesrl.envs.scenarios import make_env, scenario_defaults
 from fesrl.envs.tasks import arm_task
 from fesrl.logging.run_record import RunRecord, TrainingLog, read_record, write_json_atomic, write_record
-from fesrl.runner.build import SELF, env_kwargs, envs_across_persons, load_sac, model_scenario, new_sac
+from fesrl.runner.build import env_kwargs, envs_across_persons, load_sac, model_scenario, new_sac
 from fesrl.runner.controllers import controller_kind
 from fesrl.runner.episodes import logged_episode, run_metadata
 from fesrl.runner.evaluation import evaluate, results_table

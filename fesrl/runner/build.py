@@ -8,7 +8,7 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
-from fesrl.config import ConfigError, require_file
+from fesrl.config import SELF, ConfigError, require_file
 from fesrl.control.pid import PidConfig, PidController, PidFileError, PidGains
 from fesrl.control.pid_output import output_map_for
 from fesrl.envs.fes_env import FesEnv
@@ -68,11 +68,6 @@ one of the held-out evaluation persons (``fesrl.plants.population.HELD_OUT_SEEDS
 def training_person_seed(run_seed: int, episode: int) -> int:
     """The drawn person of one training episode (``TRAINING_PERSON_SEED_BASE``)."""
     return TRAINING_PERSON_SEED_BASE + 10_000 * run_seed + episode
-
-
-SELF = "self"
-"""``controller.train.person=self``: pre-train on the run's own person; in a simulated session (``scenario=real
-stimulator=sim``) the simulated volunteer instead of the fitted model: the oracle of the sim-to-real gap."""
 
 
 def envs_across_persons(cfg: DictConfig, kwargs: dict[str, Any], scenario: str) -> Callable[[int], FesEnv] | None:

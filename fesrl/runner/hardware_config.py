@@ -9,7 +9,7 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
-from fesrl.config import ConfigError, drives_device
+from fesrl.config import SELF, ConfigError, drives_device
 from fesrl.envs.identification import StaircaseSchedule
 from fesrl.plants.hardware import whole_ticks
 from fesrl.stim.limits import StimulationLimits
@@ -27,7 +27,7 @@ def check_real(cfg: DictConfig) -> None:
     staircase_schedule(cfg)
     if not drives_device(cfg):
         return
-    if OmegaConf.select(cfg, "controller.train.person") == "self":
+    if OmegaConf.select(cfg, "controller.train.person") == SELF:
         raise ConfigError("controller.train.person=self pre-trains on the simulated person of a simulated session "
                           f"(stimulator=sim); stimulator={cfg.stimulator.name} drives a volunteer: use null or "
                           "population")  # fmt: skip
