@@ -10,13 +10,22 @@ seeds ``fesrl.plants.population.HELD_OUT_SEEDS``), runs the ``scenario=real`` re
 - ``pid_fit``: a PID session (the same identification, the PID tuned by CMA-ES on the fitted model, the tests);
 - ``pid_shipped``: the tests with the shipped PID;
 - ``sac_gru_across`` and ``sac_gru_across_pretrained`` (``--across``): the same as the first two, pre-trained with
-  ``controller.train.person=population`` (each pre-training episode on a freshly drawn person).
+  ``controller.train.person=population`` (each pre-training episode on a freshly drawn person);
+- ``sac_gru_oracle`` (``--oracle``): a SAC-GRU session pre-trained on the simulated person itself
+  (``controller.train.person=self``), same budget and device model: what sim-to-real could reach at best.
+
+``--only`` keeps some of these jobs (by name; a kept job's dependency must be kept too). The hardware's default
+device model (RehaStim 1, ``charge``, the person's 10-40 mA at 300 us, slew 2 /s) is the simulated stimulator's
+default with ``scenario=real`` but for the slew, so the issue-24 evaluation adds ``stimulator.max_slew_per_s=2.0``.
 
 Run directories go to ``<out>/<person>/<job>`` (a finished one is kept, so running the script again continues; an
 unfinished one is started again), each job's output to ``<job>.log`` beside it, and the jobs with their wall times
 to ``<out>/population_eval.json``. Then ``fesrl report <out> --out <out>/report`` writes the comparison.
 
     python scripts/population_eval.py --out outputs/population --jobs 2 --across
+    python scripts/population_eval.py --out outputs/population_device --across --oracle \
+        --only sac_gru_across,sac_gru_oracle,pid_fit,pid_shipped,sac_gru_across_pretrained \
+        --persons 1000,1001,1002,1003,1004,1005,1006,1007,1008,1009 stimulator.max_slew_per_s=2.0
 """
 
 from __future__ import annotations
@@ -68,8 +77,9 @@ def person_overrides(person: str) -> list[str]:
     return ["person=nominal"] if person == "nominal" else ["person=population", f"person.seed={person}"]
 
 
-def jobs_for(person: str, out: Path, across: bool, extra: list[str]) -> list[Job]:
-    """The jobs of one person, in an order that respects their dependencies."""
+def jobs_for(person: str, out: Path, across: bool, extra: list[str], oracle: bool = False) -> list[Job]:
+    """The jobs of one person, in an order that respects their dependencies (the SAC sessions trained other than
+    by the recipe first, when asked for: they are the longest)."""
     base = ["scenario=real", "stimulator=sim", *person_overrides(person)]
     sac = [o for o in extra if not o.startswith(PID_ONLY)]
     pid = [o for o in extra if not o.startswith(SAC_ONLY)]
@@ -78,7 +88,14 @@ def jobs_for(person: str, out: Path, across: bool, extra: list[str]) -> list[Job
     def pretrained(of: str) -> str:
         return str(out / label / of / "checkpoints" / "pretrained.pt")
 
-    jobs = [
+    jobs: list[Job] = []
+    if across:
+        across_args = ["controller=sac_gru", "controller.train.person=population", *sac]
+        jobs.append(Job(label, "sac_gru_across", ["run", *base, *across_args]))
+    if oracle:
+        jobs.append(Job(label, "sac_gru_oracle", ["run", *base, "controller=sac_gru", "controller.train.person=self",
+                                                   *sac]))  # fmt: skip
+    jobs += [
         Job(label, "sac_gru", ["run", *base, "controller=sac_gru", *sac]),
         Job(label, "pid_fit", ["run", *base, "controller=pid", *pid]),
         Job(label, "pid_shipped", ["eval", *base, "controller=pid", *pid]),
@@ -87,14 +104,23 @@ def jobs_for(person: str, out: Path, across: bool, extra: list[str]) -> list[Job
             after="sac_gru"),
     ]  # fmt: skip
     if across:
-        across_args = ["controller=sac_gru", "controller.train.person=population", *sac]
-        jobs += [
-            Job(label, "sac_gru_across", ["run", *base, *across_args]),
-            Job(label, "sac_gru_across_pretrained",
-                ["eval", *base, *across_args, f"controller.checkpoint={pretrained('sac_gru_across')}"],
-                after="sac_gru_across"),
-        ]  # fmt: skip
+        jobs.append(Job(label, "sac_gru_across_pretrained",
+                        ["eval", *base, *across_args, f"controller.checkpoint={pretrained('sac_gru_across')}"],
+                        after="sac_gru_across"))  # fmt: skip
     return jobs
+
+
+def keep_only(jobs: list[Job], names: list[str]) -> list[Job]:
+    """The jobs named in ``names``; SystemExit naming an unknown name or a kept job whose dependency is not kept."""
+    known = {j.name for j in jobs}
+    unknown = [n for n in names if n not in known]
+    if unknown:
+        raise SystemExit(f"population_eval: --only {','.join(unknown)}: no such job (jobs: {', '.join(sorted(known))})")
+    kept = [j for j in jobs if j.name in names]
+    orphans = sorted({j.name for j in kept if j.after is not None and j.after not in names})
+    if orphans:
+        raise SystemExit(f"population_eval: --only keeps {', '.join(orphans)} without the session it evaluates")
+    return kept
 
 
 def finished(run_dir: Path) -> bool:
@@ -154,6 +180,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="comma-separated: nominal and/or population seeds (default: nominal and the held-out "
                              f"seeds {HELD_OUT_SEEDS[0]}-{HELD_OUT_SEEDS[-1]})")  # fmt: skip
     parser.add_argument("--across", action="store_true", help="also train across persons")
+    parser.add_argument("--oracle", action="store_true", help="also train on the person itself (the oracle)")
+    parser.add_argument("--only", default=None, help="comma-separated job names to run (default: all)")
     parser.add_argument("--no-report", action="store_true", help="skip `fesrl report`")
     parser.add_argument(
         "overrides",
@@ -168,7 +196,9 @@ def main(argv: list[str] | None = None) -> int:
     bad = [p for p in persons if p != "nominal" and not p.isdigit()]
     if bad:
         parser.error(f"--persons: {', '.join(bad)} is neither nominal nor a population seed")
-    jobs = [job for person in persons for job in jobs_for(person, args.out, args.across, args.overrides)]
+    jobs = [job for person in persons for job in jobs_for(person, args.out, args.across, args.overrides, args.oracle)]
+    if args.only is not None:
+        jobs = keep_only(jobs, args.only.split(","))
     started = time.monotonic()
     run_all(jobs, args.out, args.jobs)
     summary = {

@@ -4,8 +4,10 @@ A population evaluation (``scripts/population_eval.py``) runs the ``scenario=rea
 persons (``stimulator=sim person=population person.seed=K``; ``person=nominal`` as the reference). Each of its
 evaluations has a *role*, read from the run's config (``ROLES``): SAC-GRU pre-trained only (an ``eval`` of a
 session's ``checkpoints/pretrained.pt``), SAC-GRU after fine-tuning on the person (a session's ``run``), the same
-trained across persons (``controller.train.person=population``), the PID tuned on the fitted model (a PID session's
-``run``) and the shipped PID (an ``eval`` without gains). Pure: no files are read here beyond what the caller gives.
+trained across persons (``controller.train.person=population``), the oracle trained on the person itself
+(``controller.train.person=self``: the sim-to-real gap's yardstick), the PID tuned on the fitted model (a PID
+session's ``run``) and the shipped PID (an ``eval`` without gains). Pure: no files are read here beyond what the
+caller gives.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from fesrl.config import SELF
 from fesrl.eval.run_collection import Evaluation
 from fesrl.eval.stats import PairedTest, paired_test
 
@@ -25,14 +28,19 @@ PRETRAINED = "SAC-GRU pre-trained"
 FINETUNED = "SAC-GRU fine-tuned"
 ACROSS_PRETRAINED = "SAC-GRU across persons, pre-trained"
 ACROSS_FINETUNED = "SAC-GRU across persons, fine-tuned"
+ORACLE = "SAC-GRU oracle (trained on the person)"
 PID_FIT = "PID tuned on the fit"
 PID_SHIPPED = "PID shipped"
-ROLES = (PRETRAINED, FINETUNED, ACROSS_PRETRAINED, ACROSS_FINETUNED, PID_FIT, PID_SHIPPED)
+ROLES = (PRETRAINED, FINETUNED, ACROSS_PRETRAINED, ACROSS_FINETUNED, ORACLE, PID_FIT, PID_SHIPPED)
 """Every role, in table order."""
 NOMINAL = "nominal"
 """The reference person: the fine-tuned SAC-GRU's own RMSE on it is the target's yardstick."""
 NOMINAL_FACTOR = 1.25
 """The target: fine-tuned RMSE within this factor of its own on ``person=nominal`` (issue 15)."""
+ORACLE_FACTOR = 1.25
+"""The target: fine-tuned RMSE within this factor of the oracle's on the same person (issue 24)."""
+PID_RMSE_FACTOR = 0.7
+"""The target: the fine-tuned median RMSE at most this factor of the PID tuned on the fit (issue 24)."""
 
 
 FINETUNE_VARIANTS = ("updates_per_episode", "pretraining_episodes_kept")
@@ -49,8 +57,8 @@ def _select(config: Mapping[str, Any], dotted: str) -> Any:
 def role(evaluation: Evaluation) -> str | None:
     """The evaluation's role in a population evaluation (``ROLES``), or None when it is not one: not a simulated
     session (``scenario=real stimulator=sim``), an SAC evaluation of another checkpoint than a session's
-    pre-trained one, or a variant of the recipe (the oracle, ``controller.train.person=self``, or a
-    ``FINETUNE_VARIANTS`` setting)."""
+    pre-trained one, or a variant of the recipe (a ``FINETUNE_VARIANTS`` setting, or an evaluation of the oracle's
+    pre-trained weights)."""
     config = evaluation.config
     if _select(config, "scenario.name") != "real" or _select(config, "stimulator.port") is not None:
         return None
@@ -59,8 +67,10 @@ def role(evaluation: Evaluation) -> str | None:
         return PID_FIT if command == "run" or _select(config, "controller.gains") else PID_SHIPPED
     trained_on = _select(config, "controller.train.person")
     finetune = _select(config, "scenario.finetune") or {}
-    if trained_on not in (None, "population") or any(finetune.get(k) is not None for k in FINETUNE_VARIANTS):
-        return None  # the oracle (self) and the fine-tuning variants are not the recipe: scripts/variant_table.py
+    if trained_on not in (None, "population", SELF) or any(finetune.get(k) is not None for k in FINETUNE_VARIANTS):
+        return None  # the fine-tuning variants are not the recipe: scripts/variant_table.py
+    if trained_on == SELF:
+        return ORACLE if command == "run" else None
     across = trained_on == "population"
     if command == "run":
         return ACROSS_FINETUNED if across else FINETUNED
@@ -131,6 +141,15 @@ class PopulationTable:
         pa, pb = self.values.get(a, {}), self.values.get(b, {})
         common = [p for p in self.drawn if p in pa and p in pb]
         return paired_test([pa[p] for p in common], [pb[p] for p in common]) if len(common) >= 2 else None
+
+    def within(self, role_name: str, reference: str, factor: float) -> tuple[int, int] | None:
+        """(drawn persons whose value is within ``factor`` x the ``reference`` role's on the same person, drawn
+        persons both roles have); None when no person has both."""
+        by, ref = self.values.get(role_name, {}), self.values.get(reference, {})
+        common = [p for p in self.drawn if p in by and p in ref and math.isfinite(by[p]) and math.isfinite(ref[p])]
+        if not common:
+            return None
+        return sum(by[p] <= factor * ref[p] for p in common), len(common)
 
     def within_nominal(self, role_name: str, factor: float = NOMINAL_FACTOR) -> tuple[int, int] | None:
         """(persons whose value is within ``factor`` x the role's own on ``nominal``, persons); None without the

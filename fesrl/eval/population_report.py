@@ -1,6 +1,7 @@
 """``report.md``'s "Sim-to-real over persons" section: per person and in summary, the RMSE of each role
 (``fesrl.eval.population``) on each vertical test, the issue-15 targets, stimulation TV, identification error, and a
-figure of RMSE per person."""
+figure of RMSE per person; with the oracle, the issue-24 targets (the sim-to-real gap, and the fine-tuned policy
+against the PID tuned on the fit in RMSE and stimulation TV)."""
 
 from __future__ import annotations
 
@@ -19,7 +20,10 @@ from fesrl.eval.population import (
     FINETUNED,
     NOMINAL,
     NOMINAL_FACTOR,
+    ORACLE,
+    ORACLE_FACTOR,
     PID_FIT,
+    PID_RMSE_FACTOR,
     PRETRAINED,
     ROLES,
     IdentificationError,
@@ -36,7 +40,9 @@ SECTION_NOTE = (
     "Each person is a simulated volunteer met through the `scenario=real` recipe unchanged (`stimulator=sim`: "
     "staircase, identification of strength and threshold, SAC-GRU pre-trained on the fitted model and fine-tuned "
     "for `scenario.finetune.episodes` episodes on the person, or the PID tuned by CMA-ES on the fitted model), "
-    "then the vertical tests on the person. The persons differ from the model in kind (docs/population.md); "
+    "then the vertical tests on the person. The oracle is the same SAC-GRU session pre-trained on the simulated "
+    "person itself (`controller.train.person=self`), same budget and device model. "
+    "The persons differ from the model in kind (docs/population.md); "
     "`nominal` is the reference person. Summary rows are over the drawn persons only."
 )
 
@@ -73,6 +79,31 @@ def target_lines(table: PopulationTable) -> list[str]:
         if a in table.values and b in table.values:
             ma, mb = median(table.over_persons(a)), median(table.over_persons(b))
             lines.append(f"- median person: {a} {fmt(ma)} vs {b} {fmt(mb)} {table.unit}; {_paired_text(table, a, b)}")
+    return lines
+
+
+def gap_target_lines(rmse: PopulationTable, tv: PopulationTable | None) -> list[str]:
+    """The issue-24 targets on one trajectory, for each fine-tuned role: RMSE within ``ORACLE_FACTOR`` x the
+    oracle's on the same person, and median RMSE / median stimulation TV against the PID tuned on the fit."""
+    lines = []
+    for name in (FINETUNED, ACROSS_FINETUNED):
+        if name not in rmse.values:
+            continue
+        within = rmse.within(name, ORACLE, ORACLE_FACTOR)
+        if within is not None:
+            lines.append(f"- {name} within {ORACLE_FACTOR}x the oracle's RMSE on the same person: "
+                         f"**{within[0]} of {within[1]}** persons (target: 8 of 10)")  # fmt: skip
+        mine, pid = median(rmse.over_persons(name)), median(rmse.over_persons(PID_FIT))
+        if math.isfinite(mine) and math.isfinite(pid) and pid > 0:
+            verdict = "met" if mine <= PID_RMSE_FACTOR * pid else "missed"
+            lines.append(f"- {name} median RMSE {fmt(mine)} {rmse.unit} = **{fmt(mine / pid)}x** the {PID_FIT}'s "
+                         f"{fmt(pid)} (target <= {PID_RMSE_FACTOR}x: {verdict})")  # fmt: skip
+        if tv is not None:
+            mine_tv, pid_tv = median(tv.over_persons(name)), median(tv.over_persons(PID_FIT))
+            if math.isfinite(mine_tv) and math.isfinite(pid_tv):
+                verdict = "met" if mine_tv <= pid_tv else "missed"
+                lines.append(f"- {name} median stimulation TV {fmt(mine_tv)} vs the {PID_FIT}'s {fmt(pid_tv)} "
+                             f"(target <= it: {verdict})")  # fmt: skip
     return lines
 
 
@@ -148,7 +179,7 @@ def population_section(evaluations: Sequence[Evaluation], out_dir: Path) -> list
              ""]  # fmt: skip
     for trajectory, table in rmse.items():
         lines += [f"### `{trajectory}`: RMSE ({table.unit}) per person", "", *rmse_table(table), "",
-                  *target_lines(table), ""]  # fmt: skip
+                  *target_lines(table), *gap_target_lines(table, tv.get(trajectory)), ""]  # fmt: skip
     roles = [r for r in ROLES if any(r in table.values for table in tv.values())]
     lines += ["### Stimulation total variation over the drawn persons", "",
               "| trajectory | " + " | ".join(roles) + " |", "|---" * (len(roles) + 1) + "|"]  # fmt: skip

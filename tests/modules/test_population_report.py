@@ -11,6 +11,7 @@ import pytest
 from fesrl.eval.population import (
     ACROSS_FINETUNED,
     FINETUNED,
+    ORACLE,
     PID_FIT,
     PID_SHIPPED,
     PRETRAINED,
@@ -40,6 +41,7 @@ ROLE_CONFIGS = {
     PRETRAINED: ("eval", "sac", {"checkpoint": "/runs/a/checkpoints/pretrained.pt"}),
     FINETUNED: ("run", "sac", {}),
     ACROSS_FINETUNED: ("run", "sac", {"train": {"person": "population"}}),
+    ORACLE: ("run", "sac", {"train": {"person": "self"}}),
     PID_FIT: ("run", "pid", {}),
     PID_SHIPPED: ("eval", "pid", {"gains": None}),
 }
@@ -61,11 +63,32 @@ def test_runs_outside_a_simulated_session_have_no_role() -> None:
     assert [role(evaluation(c, 1.0)) for c in (hardware, vertical, other_checkpoint)] == [None, None, None]
 
 
-def test_the_oracle_and_the_fine_tuning_variants_are_not_the_recipes_roles() -> None:
-    oracle = config("1003", "run", "sac", train={"person": "self"})
+def test_the_fine_tuning_variants_and_the_oracles_pre_trained_weights_have_no_role() -> None:
+    oracle_pretrained = config("1003", "eval", "sac", train={"person": "self"},
+                               checkpoint="/runs/o/checkpoints/pretrained.pt")  # fmt: skip
     kept = {**config("1003", "run", "sac"), "scenario": {"name": "real", "finetune": {"pretraining_episodes_kept": 0}}}
     recipe = {**config("1003", "run", "sac"), "scenario": {"name": "real", "finetune": {"updates_per_episode": None}}}
-    assert [role(evaluation(c, 1.0)) for c in (oracle, kept, recipe)] == [None, None, FINETUNED]
+    oracle_kept = {**config("1003", "run", "sac", train={"person": "self"}), "scenario": kept["scenario"]}
+    assert [role(evaluation(c, 1.0)) for c in (oracle_pretrained, kept, recipe, oracle_kept)] == [
+        None, None, FINETUNED, None]  # fmt: skip
+
+
+def test_the_gap_targets_count_persons_within_the_oracle_and_compare_medians_with_the_pid(tmp_path: Path) -> None:
+    # per person: (fine-tuned, oracle, PID fit) RMSE; TV: fine-tuned 10, PID 20 everywhere
+    rows = {"1000": (1.2, 1.0, 3.0), "1001": (1.3, 1.0, 3.0), "1002": (2.0, 1.0, 3.0), "1003": (1.0, 2.0, 1.0)}
+    evaluations = []
+    for person, (finetuned, oracle, pid) in rows.items():
+        evaluations += [evaluation(config(person, "run", "sac"), finetuned, tv=10.0),
+                        evaluation(config(person, *ROLE_CONFIGS[ORACLE][:2], **ROLE_CONFIGS[ORACLE][2]), oracle),
+                        evaluation(config(person, "run", "pid"), pid, tv=20.0)]  # fmt: skip
+    table = population_tables(evaluations)["ramp"]
+    assert table.within(FINETUNED, ORACLE, 1.25) == (2, 4)  # 1.2 and 1.0; not 1.3 nor 2.0
+    assert table.within(FINETUNED, "no such role", 1.25) is None
+    text = "\n".join(population_section(evaluations, tmp_path))
+    assert "within 1.25x the oracle's RMSE on the same person: **2 of 4** persons" in text
+    # median fine-tuned 1.25, median PID 3.0: 0.42x, met; TV 10 <= 20, met
+    assert "**0.417x** the PID tuned on the fit's 3 (target <= 0.7x: met)" in text
+    assert "median stimulation TV 10 vs the PID tuned on the fit's 20 (target <= it: met)" in text
 
 
 def test_persons_are_named_and_ordered_nominal_first_then_by_seed() -> None:
