@@ -4,13 +4,14 @@ For each person (``person=nominal`` as the reference, then ``person=population p
 seeds ``fesrl.plants.population.HELD_OUT_SEEDS``), runs the ``scenario=real`` recipe against the simulated person
 (``stimulator=sim``) with default settings:
 
-- ``sac_gru``: a SAC-GRU session (staircase, identification, pre-training on the fitted model, fine-tuning on the
-  person, the vertical tests);
+- ``sac_gru``: a SAC-GRU session (staircase, identification, pre-training on the fitted model alone,
+  ``controller.train.person=null``, fine-tuning on the person, the vertical tests);
 - ``sac_gru_pretrained``: the tests with that session's pre-trained weights (no fine-tuning);
 - ``pid_fit``: a PID session (the same identification, the PID tuned by CMA-ES on the fitted model, the tests);
 - ``pid_shipped``: the tests with the shipped PID;
-- ``sac_gru_across`` and ``sac_gru_across_pretrained`` (``--across``): the same as the first two, pre-trained with
-  ``controller.train.person=population`` (each pre-training episode on a freshly drawn person);
+- ``sac_gru_across`` and ``sac_gru_across_pretrained`` (``--across``): the same as the first two, pre-trained
+  across persons (``controller.train.person=population``, each pre-training episode on a freshly drawn person:
+  the default of ``scenario=real``);
 - ``sac_gru_oracle`` (``--oracle``): a SAC-GRU session pre-trained on the simulated person itself
   (``controller.train.person=self``), same budget and device model: what sim-to-real could reach at best.
 
@@ -24,7 +25,7 @@ to ``<out>/population_eval.json``. Then ``fesrl report <out> --out <out>/report`
 
     python scripts/population_eval.py --out outputs/population --jobs 2 --across
     python scripts/population_eval.py --out outputs/population_device --across --oracle \
-        --only sac_gru_across,sac_gru_oracle,pid_fit,pid_shipped,sac_gru_across_pretrained \
+        --only sac_gru_across,pid_fit,pid_shipped,sac_gru_across_pretrained,sac_gru_oracle \
         --persons 1000,1001,1002,1003,1004,1005,1006,1007,1008,1009 stimulator.max_slew_per_s=2.0
 """
 
@@ -95,12 +96,13 @@ def jobs_for(person: str, out: Path, across: bool, extra: list[str], oracle: boo
     if oracle:
         jobs.append(Job(label, "sac_gru_oracle", ["run", *base, "controller=sac_gru", "controller.train.person=self",
                                                    *sac]))  # fmt: skip
+    fitted = ["controller=sac_gru", "controller.train.person=null", *sac]  # not the default: the fitted model alone
     jobs += [
-        Job(label, "sac_gru", ["run", *base, "controller=sac_gru", *sac]),
+        Job(label, "sac_gru", ["run", *base, *fitted]),
         Job(label, "pid_fit", ["run", *base, "controller=pid", *pid]),
         Job(label, "pid_shipped", ["eval", *base, "controller=pid", *pid]),
         Job(label, "sac_gru_pretrained",
-            ["eval", *base, "controller=sac_gru", *sac, f"controller.checkpoint={pretrained('sac_gru')}"],
+            ["eval", *base, *fitted, f"controller.checkpoint={pretrained('sac_gru')}"],
             after="sac_gru"),
     ]  # fmt: skip
     if across:

@@ -24,8 +24,8 @@ from fesrl.config import SELF
 from fesrl.eval.run_collection import Evaluation
 from fesrl.eval.stats import PairedTest, paired_test
 
-PRETRAINED = "SAC-GRU pre-trained"
-FINETUNED = "SAC-GRU fine-tuned"
+PRETRAINED = "SAC-GRU on the fitted model, pre-trained"
+FINETUNED = "SAC-GRU on the fitted model, fine-tuned"
 ACROSS_PRETRAINED = "SAC-GRU across persons, pre-trained"
 ACROSS_FINETUNED = "SAC-GRU across persons, fine-tuned"
 ORACLE = "SAC-GRU oracle (trained on the person)"

@@ -32,7 +32,8 @@ def test_one_person_every_role_then_the_report(tmp_path: Path) -> None:
     assert "controller.checkpoint=" in (person / "sac_gru_pretrained.log").read_text().splitlines()[0]
     report = (out / "report" / "report.md").read_text()
     section = report.split("## Sim-to-real over persons", 1)[1]
-    for role in ("SAC-GRU pre-trained", "SAC-GRU fine-tuned", "SAC-GRU across persons, fine-tuned",
+    for role in ("SAC-GRU on the fitted model, pre-trained", "SAC-GRU on the fitted model, fine-tuned",
+                 "SAC-GRU across persons, fine-tuned",
                  "SAC-GRU oracle (trained on the person)", "PID tuned on the fit", "PID shipped"):  # fmt: skip
         assert role in section
     assert "the oracle's RMSE on the same person: **" in section  # the issue-24 targets

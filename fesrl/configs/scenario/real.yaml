@@ -14,6 +14,9 @@ env:                         # the model of the person (`person`, with its two i
                              # simulated volunteer and the model is person=nominal
   control_period_s: 0.1      # the controller acts at 10 Hz, as on the simulated arm; each action is held over
                              # whole ticks of the hardware loop (loop_period_s) (docs/sim_to_real.md)
+  stimulation_change_weight: 32.0  # reward cost on mean|a[t] - a[t-1]| (the simulated arm's default: 2): on a
+                             # person's delayed, noisy angle a weight of 2 learns a limit cycle, 32 a smooth policy
+                             # (docs/sim_to_real.md "What robust pre-training and fine-tuning buy")
                              # (episode_s: the random pre-training episodes in simulation; fesrl.config_schema)
 loop_period_s: 0.02          # 50 Hz hardware loop on the monotonic clock: each tick re-sends the held intensity,
                              # checks the angle's age and the operator's stop
