@@ -37,9 +37,10 @@ from fesrl.eval.population import (
 from fesrl.eval.run_collection import Evaluation
 
 SECTION_NOTE = (
-    "Each person is a simulated volunteer met through the `scenario=real` recipe unchanged (`stimulator=sim`: "
-    "staircase, identification of strength and threshold, SAC-GRU pre-trained on the fitted model and fine-tuned "
-    "for `scenario.finetune.episodes` episodes on the person, or the PID tuned by CMA-ES on the fitted model), "
+    "Each person is a simulated volunteer met through the `scenario=real` recipe (`stimulator=sim`: staircase, "
+    "identification of strength and threshold, SAC-GRU pre-trained across persons around the fitted values (the "
+    "default) or on the fitted model alone (`controller.train.person=null`) and fine-tuned for "
+    "`scenario.finetune.episodes` episodes on the person, or the PID tuned by CMA-ES on the fitted model), "
     "then the vertical tests on the person. The oracle is the same SAC-GRU session pre-trained on the simulated "
     "person itself (`controller.train.person=self`), same budget and device model. "
     "The persons differ from the model in kind (docs/population.md); "
