@@ -210,6 +210,7 @@ def test_a_signal_while_a_chunk_is_written_loses_no_step(tmp_path: Path, monkeyp
 
     monkeypatch.setattr(mcap.writer.zstandard, "compress", compress_and_signal)
     previous = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    signal.signal(signal.SIGINT, signal.default_int_handler)  # as in a foreground run: a background job ignores it
     raise_on_sigterm()
     rng = np.random.default_rng(5)
     steps = [step_kwargs(i, rng) for i in range(7)]

@@ -16,6 +16,7 @@ from fesrl.termination import Terminated, deferred, raise_on_sigterm, uninterrup
 @pytest.fixture
 def sigterm_raises() -> Iterator[None]:
     previous = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    signal.signal(signal.SIGINT, signal.default_int_handler)  # as in a foreground run: a background job ignores it
     raise_on_sigterm()
     yield
     for signum, handler in previous.items():
@@ -30,7 +31,7 @@ def test_sigterm_raises_terminated_a_keyboard_interrupt_once(sigterm_raises: Non
 
 
 def test_deferred_holds_sigterm_and_sigint_until_the_section_ends(sigterm_raises: None) -> None:
-    before = signal.getsignal(signal.SIGINT)  # Python's default, or SIG_IGN when started in a background job
+    before = signal.getsignal(signal.SIGINT)
     reached_end = False
     with pytest.raises(Terminated):
         with deferred():
@@ -100,3 +101,18 @@ def test_stop_on_signals_stops_at_once_and_raises_after_an_uninterrupted_write()
             os.kill(os.getpid(), signal.SIGTERM)
             stopped_inside = len(stimulator.stops) == 1
     assert stopped_inside and ended.value.code == 128 + signal.SIGTERM
+
+
+def test_raise_on_sigterm_leaves_an_ignored_sigint_ignored() -> None:
+    """A job started in the background (``cmd &``) ignores SIGINT; fesrl keeps it so and still raises on SIGTERM."""
+    previous = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        raise_on_sigterm()
+        assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+        os.kill(os.getpid(), signal.SIGINT)  # ignored: nothing raised
+        with pytest.raises(Terminated):
+            os.kill(os.getpid(), signal.SIGTERM)
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
