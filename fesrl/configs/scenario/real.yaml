@@ -16,7 +16,7 @@ env:                         # the model of the person (`person`, with its two i
                              # whole ticks of the hardware loop (loop_period_s) (docs/sim_to_real.md)
   stimulation_change_weight: 32.0  # reward cost on mean|a[t] - a[t-1]| (the simulated arm's default: 2): on a
                              # person's delayed, noisy angle a weight of 2 learns a limit cycle, 32 a smooth policy
-                             # (docs/sim_to_real.md "What robust pre-training and fine-tuning buy")
+                             # (docs/sim_to_real.md "The stimulation-change weight")
                              # (episode_s: the random pre-training episodes in simulation; fesrl.config_schema)
 loop_period_s: 0.02          # 50 Hz hardware loop on the monotonic clock: each tick re-sends the held intensity,
                              # checks the angle's age and the operator's stop
