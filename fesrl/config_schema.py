@@ -150,6 +150,10 @@ class SessionConfig:
     rest_s: float = number(120.0, low=0.0, high=3600.0)
     """Rest between stimulating stages (s; docs/safety.md); a simulated session does not wait, but its person
     recovers from fatigue for this long between episodes (``fesrl.session_devices.SimulatedPerson``)."""
+    rest_before_tests_s: float | None = number(None, low=0.0, high=3600.0)
+    """Rest before the first test trajectory (s) instead of ``rest_s``; null: ``rest_s``. A longer one lets a
+    controller that fine-tuned on the person start its tests from muscles as rested as one that did not
+    (docs/sim_to_real.md "Fatigue at the tests")."""
     imu_calibration: str = choice("require", "require", "ignore")
     """``require``: refuse to stimulate while a BNO055's CALIB_STAT is below ``imu_min_level``; ``ignore``: go on."""
     imu_min_level: int = number(1, low=0, high=3)

@@ -321,6 +321,9 @@ def eval_on(cfg: DictConfig, plant: Any, run_dir: Path, trained_in: Path | None 
     """The test trajectories on the person; ``trained_in``: a run directory whose controller to use."""
     env = real_env(cfg, plant)
     plan_stages(cfg, plant, evaluation_stages(cfg))
+    rest_before_tests = cfg.session.get("rest_before_tests_s")
+    if rest_before_tests is not None:
+        plant.rest_next(float(rest_before_tests))
     results = evaluate(cfg, real_controller(cfg, env, trained_in), run_dir, env, after_episode=plant.stop)
     print(results_table(results, cfg.controller.name, "real"))
     return RunRecord("eval", "real", cfg.controller.name, int(cfg.seed), eval=results, timing=timing_of(plant),

@@ -240,6 +240,7 @@ class SimulatedPerson(ArmPlant):
         self.rest_s = float(rest_s)
         self.drift_clock = DriftClock()
         self._episodes = 0
+        self._next_rest_s: float | None = None
 
     def threshold_ramp(self, currents_ma: Sequence[float], pulse_width_us: float, tick_s: float) -> float:
         """What a session's threshold procedure does to the person, without an operator: the ramp's delivered
@@ -266,14 +267,20 @@ class SimulatedPerson(ArmPlant):
         ``rest_s`` left them (rested only before the first)."""
         carried = None
         if self._episodes:
-            self.fatigue.step(np.zeros_like(self.fatigue.fitness), self.rest_s)  # no activation: recovery only
+            rest_s = self.rest_s if self._next_rest_s is None else self._next_rest_s
+            self.fatigue.step(np.zeros_like(self.fatigue.fitness), rest_s)  # no activation: recovery only
             carried = self.fatigue.fitness
+        self._next_rest_s = None
         measurement = super().reset(rng, randomize, target)
         self._episodes += 1
         if carried is None:
             return measurement
         self.fatigue.reset(carried)
         return self._measurement()
+
+    def rest_next(self, rest_s: float) -> None:
+        """The person recovers for ``rest_s`` (s) before the next episode instead of ``rest_s``; later ones do not."""
+        self._next_rest_s = float(rest_s)
 
     def stop(self) -> None:
         """Stimulation off between episodes: nothing to do, the next step applies what it is given."""

@@ -63,6 +63,8 @@ class SessionGuard:
         self.clock, self.sleep, self.wall_clock = clock, sleep, wall_clock
         self.used_before_s, self.on_stage_end = float(used_before_s), on_stage_end
         self.last_stage_end_s: float | None = None
+        self.next_rest_s: float | None = None
+        """The rest before the next stimulating stage only, instead of ``rest_s`` (``rest_next``)."""
         self._used_at_end_s: float | None = None
         self.stages: list[str] = []
         """The stages given the go-ahead, in order."""
@@ -88,9 +90,14 @@ class SessionGuard:
         self.last_stage_end_s = self.clock() - max(0.0, self.wall_clock() - float(ended_at))
         self._used_at_end_s = self.used_s
 
+    def rest_next(self, rest_s: float) -> None:
+        """The rest before the next stimulating stage lasts ``rest_s`` (s) instead of ``rest_s``; later ones do not."""
+        self.next_rest_s = float(rest_s)
+
     def before(self, stage: Stage) -> None:
         """Rest, show the budget, ask the go-ahead of ``stage``; raises ``OperatorStop`` to end the session."""
         self.rest()
+        self.next_rest_s = None
         budget = budget_text(self.stimulator, self.used_before_s)
         left = getattr(self.stimulator, "session_budget_left_s", None)
         if left is not None and stage.duration_s > float(left):
@@ -100,13 +107,16 @@ class SessionGuard:
         self.stages.append(stage.name)
 
     def rest(self) -> None:
-        """Wait out what is left of ``rest_s`` since the last stage ended, with a countdown; ``q`` ends the session."""
-        if self.last_stage_end_s is None or self.rest_s <= 0:
+        """Wait out what is left of ``rest_s`` (or ``next_rest_s``) since the last stage ended, with a countdown; ``q``
+        ends the session."""
+        rest_s, setting = ((self.rest_s, "session.rest_s") if self.next_rest_s is None else
+                           (self.next_rest_s, "session.rest_before_tests_s"))  # fmt: skip
+        if self.last_stage_end_s is None or rest_s <= 0:
             return
-        end = self.last_stage_end_s + self.rest_s
+        end = self.last_stage_end_s + rest_s
         if end - self.clock() <= 0:
             return
-        self.console.say(f"rest: {end - self.clock():.0f} s before the next stage (session.rest_s={self.rest_s:g}); "
+        self.console.say(f"rest: {end - self.clock():.0f} s before the next stage ({setting}={rest_s:g}); "
                          "q ends the session")  # fmt: skip
         self.console.drain()
         shown = math.inf
@@ -145,6 +155,10 @@ class SessionPlant:
         self._plant.stop()
         self.guard.before(stage)
         return self._plant.reset(*args, **kwargs)
+
+    def rest_next(self, rest_s: float) -> None:
+        """The rest before the next stage lasts ``rest_s`` (s) instead of the session's (``SessionGuard.rest_next``)."""
+        self.guard.rest_next(rest_s)
 
     def stop(self) -> None:
         self._plant.stop()

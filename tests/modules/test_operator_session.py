@@ -14,7 +14,7 @@ import pytest
 from fesrl.plants.hardware import HardwareError, OperatorStop
 from fesrl.session.console import Declined, OperatorConsole, Stage, check_go_ahead_mode
 from fesrl.session.imu_check import calibration_problem
-from fesrl.session.stages import SessionGuard
+from fesrl.session.stages import SessionGuard, SessionPlant
 from fesrl.session.subject import recording, session_metadata, subject_problem
 from fesrl.session.thresholds import RampSettings, channel_range, measure_channel, ramp_current_ma
 
@@ -204,6 +204,30 @@ def test_a_rest_counts_down_from_the_last_stage_and_q_ends_it():
                 guard.rest()
     finally:
         pipe.close()
+
+
+def test_the_rest_before_the_tests_replaces_the_next_rest_only():
+    """``rest_next`` (``session.rest_before_tests_s``) sets the rest before the next stage; the one after is
+    ``rest_s`` again, and the countdown names the setting that set it."""
+    clock = [0.0]
+    out = io.StringIO()
+    guard = SessionGuard(OperatorConsole("auto", out=out), object(), 30.0, (40.0,), clock=lambda: clock[0],
+                         sleep=lambda s: clock.__setitem__(0, clock[0] + s))  # fmt: skip
+
+    class Plant:
+        def stop(self) -> None: ...
+        def reset(self) -> str:
+            return "reset"
+
+    plant = SessionPlant(Plant(), guard)
+    plant.reset()  # the first stage: no rest
+    plant.stop()
+    plant.rest_next(600.0)
+    assert plant.reset() == "reset" and clock[0] == pytest.approx(600.0)
+    assert "(session.rest_before_tests_s=600)" in out.getvalue()
+    plant.stop()
+    plant.reset()
+    assert clock[0] == pytest.approx(630.0) and "rest: 30 s before the next stage (session.rest_s=30)" in out.getvalue()
 
 
 def test_imu_calibration_rule():

@@ -4,6 +4,8 @@ seconds across its episodes."""
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 import pytest
 
@@ -46,6 +48,26 @@ def test_fatigue_carries_over_the_session_and_recovers_in_its_rests(rest_s):
     fresh = SimulatedPerson("vertical", person, device_model=None, rest_s=rest_s, random_initial_fitness=1.0)
     session_env(fresh).reset(seed=0, options=HOLD)
     assert np.all(fresh.fatigue.fitness == 1.0)  # the session's first episode: rested
+
+
+def test_a_longer_rest_before_the_next_episode_recovers_more_once():
+    person = served_person("population", 1001)
+    tired = {}
+    for rest_next in (None, 600.0):
+        plant = SimulatedPerson("vertical", person, device_model=None, rest_s=120.0, random_initial_fitness=1.0)
+        env = session_env(plant)
+        stimulate(env, 0.9, 150)
+        if rest_next is not None:
+            plant.rest_next(rest_next)
+        env.reset(seed=0, options=HOLD)
+        tired[rest_next] = plant.fatigue.fitness
+        if rest_next is not None:  # once: the episode after it rests rest_s again
+            stimulate(env, 0.9, 150)
+            expected = copy.deepcopy(plant.fatigue)
+            expected.step(np.zeros_like(expected.fitness), 120.0)
+            env.reset(seed=0, options=HOLD)
+            np.testing.assert_allclose(plant.fatigue.fitness, expected.fitness)
+    assert np.all(tired[600.0] > tired[None]) and np.all(tired[600.0] <= 1.0)
 
 
 def test_the_efficacy_drift_counts_the_sessions_stimulated_seconds_across_envs():

@@ -61,3 +61,26 @@ def test_bench_realtime_smoke(tmp_path: Path) -> None:
     assert row["collector"] == "held" and row["gc_collections"] == 0 and not row["stopped"]
     assert row["angle_gap_max_ms"] > 0  # the reader's diagnostics reach the result
     assert "target p99" in result.stdout
+
+
+@pytest.mark.slow
+def test_bench_run_against_its_own_commit(tmp_path: Path) -> None:
+    """Against HEAD the two jobs run the same sources: they agree to the last digit and both times are real."""
+    out = tmp_path / "bench_run.json"
+    result = run_script("bench_run.py", "--against", "HEAD", "--out", str(out), "controller.train.episodes=1",
+                        "scenario.env.episode_s=4", "controller.agent.updates_per_episode=10",
+                        "controller.agent.batch_size=32", "progress=false", cwd=tmp_path)  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    data = json.loads(out.read_text())
+    assert len(data["reference_commit"]) == 40 and len(data["runs"]) == 2
+    walls = [row["wall_s"] for row in data["runs"].values()]
+    assert all(w > 0 for w in walls) and data["ratio"] == pytest.approx(walls[0] / walls[1])
+    rmse = next(iter(data["runs"].values()))["rmse"]
+    assert data["rmse_identical"] and {"sac_gru/ramp", "baseline_pid/square_70_20"} <= set(rmse)
+    assert "ratio" in result.stdout
+
+
+def test_bench_run_names_a_bad_revision(tmp_path: Path) -> None:
+    result = run_script("bench_run.py", "--against", "no-such-revision", cwd=tmp_path)
+    assert result.returncode != 0 and "'no-such-revision' is not a commit" in result.stderr
+    assert "Traceback" not in result.stderr and not (tmp_path / "bench_run.json").exists()

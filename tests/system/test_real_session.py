@@ -354,6 +354,29 @@ def test_fine_tuning_on_the_persons_episodes_alone_with_its_own_updates(tmp_path
     assert updates == [20.0, 20.0, 7.0, 7.0]
 
 
+def test_the_rest_before_the_tests_lets_the_person_recover_after_fine_tuning(tmp_path):
+    """``session.rest_before_tests_s``: the same session (no rest between stages) with and without 600 s before the
+    tests. Without, the first test starts as tired as the last fine-tuning episode ended; with, fitter, and the
+    session up to the tests is the same."""
+    first_fitness, finetune_end = {}, {}
+    for rest in ("null", "600"):
+        run_dir = tmp_path / f"rest_{rest}"
+        args = [*FESRL, "run", "scenario=real", "stimulator=sim", "person=population", "person.seed=1001",
+                *SHORT_SESSION, f"session.rest_before_tests_s={rest}",
+                f"task.trajectory={trajectory_csv(tmp_path, 3.0)}",
+                f"hydra.run.dir={run_dir}"]  # fmt: skip
+        proc = subprocess.run(args, capture_output=True, text=True, timeout=600)
+        assert proc.returncode == 0, proc.stderr[-2000:]
+        last_finetune = sorted((run_dir / "episodes").glob("finetune_*.mcap"))[-1]
+        finetune_end[rest] = read_episode(last_finetune).fitness[-1]
+        first_fitness[rest] = read_episode(run_dir / "episodes" / "eval_trajectory.mcap").fitness[0]
+    np.testing.assert_array_equal(finetune_end["null"], finetune_end["600"])
+    tired = finetune_end["null"] < 0.99  # the stimulated flexors; the triceps are not
+    assert tired.any() and not tired.all()
+    np.testing.assert_allclose(first_fitness["null"], finetune_end["null"], atol=0.01)  # no rest (rest_s=0)
+    assert np.all(first_fitness["600"][tired] > first_fitness["null"][tired] + 0.02)
+
+
 def test_the_oracle_pre_trains_on_the_simulated_person_and_is_refused_on_hardware(tmp_path):
     """``controller.train.person=self``: the simulated session's own person, not the fitted nominal model."""
     run_dir = tmp_path / "run"
