@@ -278,9 +278,9 @@ class SimulatedPerson(ArmPlant):
         self.fatigue.reset(carried)
         return self._measurement()
 
-    def rest_next(self, rest_s: float) -> None:
-        """The person recovers for ``rest_s`` (s) before the next episode instead of ``rest_s``; later ones do not."""
-        self._next_rest_s = float(rest_s)
+    def rest_next(self, seconds: float) -> None:
+        """The person recovers for ``seconds`` before the next episode instead of ``rest_s``; later ones do not."""
+        self._next_rest_s = float(seconds)
 
     def stop(self) -> None:
         """Stimulation off between episodes: nothing to do, the next step applies what it is given."""

@@ -90,9 +90,9 @@ class SessionGuard:
         self.last_stage_end_s = self.clock() - max(0.0, self.wall_clock() - float(ended_at))
         self._used_at_end_s = self.used_s
 
-    def rest_next(self, rest_s: float) -> None:
-        """The rest before the next stimulating stage lasts ``rest_s`` (s) instead of ``rest_s``; later ones do not."""
-        self.next_rest_s = float(rest_s)
+    def rest_next(self, seconds: float) -> None:
+        """The rest before the next stimulating stage lasts ``seconds`` instead of ``rest_s``; later ones do not."""
+        self.next_rest_s = float(seconds)
 
     def before(self, stage: Stage) -> None:
         """Rest, show the budget, ask the go-ahead of ``stage``; raises ``OperatorStop`` to end the session."""
@@ -156,9 +156,9 @@ class SessionPlant:
         self.guard.before(stage)
         return self._plant.reset(*args, **kwargs)
 
-    def rest_next(self, rest_s: float) -> None:
-        """The rest before the next stage lasts ``rest_s`` (s) instead of the session's (``SessionGuard.rest_next``)."""
-        self.guard.rest_next(rest_s)
+    def rest_next(self, seconds: float) -> None:
+        """The rest before the next stage lasts ``seconds`` instead of the session's (``SessionGuard.rest_next``)."""
+        self.guard.rest_next(seconds)
 
     def stop(self) -> None:
         self._plant.stop()
