@@ -8,7 +8,7 @@ installed package is not touched; each job checks that it imported ``fesrl`` fro
     python scripts/bench_run.py --against d3df695 [--out bench_run.json] [override ...]
 
 Overrides go to both jobs (default ``seed=0 progress=false``: the README's main job). Prints a table (revision,
-wall s, ratio to the reference, whether the two runs' evaluation RMSEs agree) and writes ``{"runs": {...},
+wall s, ratio to the reference, whether the two runs' evaluation metrics agree) and writes ``{"runs": {...},
 "ratio": x}``. Target (issue 24): no slower than the revision the issue was filed at, i.e. ratio <= 1 + ``--tolerance``
 (default 0.02; ``--against HEAD`` measures how far two side-by-side runs of the same code differ here).
 """
@@ -65,22 +65,27 @@ def start_job(tree: Path, run_dir: Path, overrides: list[str], cpu: int | None, 
                                 cwd=tree, env=env, stdout=out, stderr=subprocess.STDOUT, preexec_fn=pin)  # fmt: skip
 
 
-def eval_rmse(run_dir: Path) -> dict[str, float]:
-    """``{"<controller>/<trajectory>": rmse}`` from a run's ``metrics.json`` (the controller and the baseline PID)."""
+TABLE_METRICS = ("rmse", "max_overshoot", "stimulation_total_variation")
+"""The README results table's columns, kept per controller and test (with ``final_force_percent``)."""
+
+
+def eval_metrics(run_dir: Path) -> dict[str, dict[str, object]]:
+    """``{"<controller>/<trajectory>": {metric: value}}`` from a run's ``metrics.json``: the controller's evaluation
+    and the baseline PID's, the README table's columns."""
     metrics = json.loads((run_dir / "metrics.json").read_text())
-    rows = {f"{metrics['controller']}/{name}": m["rmse"] for name, m in metrics.get("eval", {}).items()}
-    rows.update({f"baseline_pid/{name}": m["rmse"] for name, m in (metrics.get("baseline_pid") or {}).items()})
-    return rows
+    sources = {metrics["controller"]: metrics.get("eval") or {}, "baseline_pid": metrics.get("baseline_pid") or {}}
+    return {f"{who}/{name}": {k: m[k] for k in (*TABLE_METRICS, "final_force_percent") if k in m}
+            for who, tests in sources.items() for name, m in tests.items()}  # fmt: skip
 
 
 def finish(name: str, job: subprocess.Popen, start: float, run_dir: Path, log: Path) -> dict:
-    """Wait for a job; its wall seconds and evaluation RMSEs. Exits with the log's last line if it failed."""
+    """Wait for a job; its wall seconds and evaluation metrics. Exits with the log's last line if it failed."""
     code = job.wait()
     wall = time.perf_counter() - start
     if code != 0:
         tail = log.read_text().strip().splitlines()[-1:] or ["(no output)"]
         sys.exit(f"bench_run: the {name} job exited {code}: {tail[0]}")
-    return {"wall_s": wall, "rmse": eval_rmse(run_dir)}
+    return {"wall_s": wall, "metrics": eval_metrics(run_dir)}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -108,16 +113,16 @@ def main(argv: list[str] | None = None) -> int:
         results.update({name: finish(name, *job) for name, job in started.items()})
     this, ref = results["this checkout"], results[next(n for n in results if n != "this checkout")]
     ratio = this["wall_s"] / ref["wall_s"]
-    same = this["rmse"] == ref["rmse"]
+    same = this["metrics"] == ref["metrics"]
     print(f"{'revision':<24} {'wall s':>8} {'ratio':>7}")
     for name, row in results.items():
         print(f"{name:<24} {row['wall_s']:>8.1f} {row['wall_s'] / ref['wall_s']:>7.3f}")
-    print(f"evaluation RMSEs {'identical' if same else 'differ'} between the two; "
+    print(f"evaluation metrics {'identical' if same else 'differ'} between the two; "
           f"{'side by side, one core each' if parallel else 'one after the other (one core)'}; "
           f"target ratio <= {1 + args.tolerance:g}: {'met' if ratio <= 1 + args.tolerance else 'missed'}")  # fmt: skip
     args.out.write_text(json.dumps({"against": args.against, "reference_commit": reference, "overrides": overrides,
                                     "parallel": parallel, "runs": results, "ratio": ratio, "tolerance": args.tolerance,
-                                    "rmse_identical": same}, indent=2) + "\n")  # fmt: skip
+                                    "metrics_identical": same}, indent=2) + "\n")  # fmt: skip
     print(f"wrote {args.out}")
     return 0
 

@@ -75,8 +75,9 @@ def test_bench_run_against_its_own_commit(tmp_path: Path) -> None:
     assert len(data["reference_commit"]) == 40 and len(data["runs"]) == 2
     walls = [row["wall_s"] for row in data["runs"].values()]
     assert all(w > 0 for w in walls) and data["ratio"] == pytest.approx(walls[0] / walls[1])
-    rmse = next(iter(data["runs"].values()))["rmse"]
-    assert data["rmse_identical"] and {"sac_gru/ramp", "baseline_pid/square_70_20"} <= set(rmse)
+    metrics = next(iter(data["runs"].values()))["metrics"]
+    assert data["metrics_identical"] and {"sac_gru/ramp", "baseline_pid/square_70_20"} <= set(metrics)
+    assert metrics["sac_gru/ramp"]["rmse"] > 0 and "stimulation_total_variation" in metrics["baseline_pid/ramp"]
     assert "ratio" in result.stdout
 
 
