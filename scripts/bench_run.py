@@ -51,7 +51,10 @@ def export_revision(revision: str, into: Path) -> str:
     archive = into.with_suffix(".tar")
     subprocess.run(["git", "-C", str(REPO), "archive", "--format=tar", "-o", str(archive), commit], check=True)
     with tarfile.open(archive) as tar:
-        tar.extractall(into, filter="data")
+        if hasattr(tarfile, "data_filter"):  # Python >= 3.11.4: refuse links and paths outside ``into``
+            tar.extractall(into, filter="data")
+        else:
+            tar.extractall(into)  # git's own archive of this repository
     archive.unlink()
     return commit
 
