@@ -81,14 +81,23 @@ def eval_metrics(run_dir: Path) -> dict[str, dict[str, object]]:
             for who, tests in sources.items() for name, m in tests.items()}  # fmt: skip
 
 
-def finish(name: str, job: subprocess.Popen, start: float, run_dir: Path, log: Path) -> dict:
-    """Wait for a job; its wall seconds and evaluation metrics. Exits with the log's last line if it failed."""
-    code = job.wait()
-    wall = time.perf_counter() - start
-    if code != 0:
-        tail = log.read_text().strip().splitlines()[-1:] or ["(no output)"]
-        sys.exit(f"bench_run: the {name} job exited {code}: {tail[0]}")
-    return {"wall_s": wall, "metrics": eval_metrics(run_dir)}
+def finish(jobs: dict[str, tuple[subprocess.Popen, float, Path, Path]]) -> dict[str, dict]:
+    """Wait for every job, timing each to its own exit (polled every 10 ms); their wall seconds and evaluation
+    metrics. Exits with a failed job's last log line."""
+    ended: dict[str, float] = {}
+    while len(ended) < len(jobs):
+        for name, (job, _, _, _) in jobs.items():
+            if name not in ended and job.poll() is not None:
+                ended[name] = time.perf_counter()
+        time.sleep(0.01)
+    results = {}
+    for name, (job, start, run_dir, log) in jobs.items():
+        if job.returncode != 0:
+            tail = log.read_text().strip().splitlines()[-1:] or ["(no output)"]
+            sys.exit(f"bench_run: the {name} job exited {job.returncode}: {tail[0]}")
+        own = json.loads((run_dir / "metrics.json").read_text()).get("wall_s")
+        results[name] = {"wall_s": ended[name] - start, "run_wall_s": own, "metrics": eval_metrics(run_dir)}
+    return results
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -112,8 +121,8 @@ def main(argv: list[str] | None = None) -> int:
             started[name] = (start_job(tree, run_dir, overrides, cpus[i] if parallel else None, log),
                              time.perf_counter(), run_dir, log)  # fmt: skip
             if not parallel:  # one core: one after the other (the ratio then also carries the drift between them)
-                results[name] = finish(name, *started.pop(name))
-        results.update({name: finish(name, *job) for name, job in started.items()})
+                results.update(finish({name: started.pop(name)}))
+        results.update(finish(started))
     this, ref = results["this checkout"], results[next(n for n in results if n != "this checkout")]
     ratio = this["wall_s"] / ref["wall_s"]
     same = this["metrics"] == ref["metrics"]

@@ -75,6 +75,8 @@ def test_bench_run_against_its_own_commit(tmp_path: Path) -> None:
     assert len(data["reference_commit"]) == 40 and len(data["runs"]) == 2
     walls = [row["wall_s"] for row in data["runs"].values()]
     assert all(w > 0 for w in walls) and data["ratio"] == pytest.approx(walls[0] / walls[1])
+    for row in data["runs"].values():  # each job timed to its own exit: its run's own wall time plus start-up
+        assert row["run_wall_s"] <= row["wall_s"] <= row["run_wall_s"] + 20
     metrics = next(iter(data["runs"].values()))["metrics"]
     assert data["metrics_identical"] and {"sac_gru/ramp", "baseline_pid/square_70_20"} <= set(metrics)
     assert metrics["sac_gru/ramp"]["rmse"] > 0 and "stimulation_total_variation" in metrics["baseline_pid/ramp"]
