@@ -2,22 +2,18 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 from pathlib import Path
 
 import pytest
 import yaml
 
-SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "device_table.py"
+from tests.scripts import load_script
 
 
 @pytest.fixture(scope="module")
 def device_table():
-    spec = importlib.util.spec_from_file_location("device_table", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("device_table")
 
 
 def write_run(root: Path, name: str, person: dict, seed: int, rmse: float, device: str = "rehastim1") -> None:

@@ -4,24 +4,17 @@ tests/system/test_population_eval.py)."""
 
 from __future__ import annotations
 
-import importlib.util
 import subprocess
 import sys
 from pathlib import Path
 
-SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "population_eval.py"
+from tests.scripts import SCRIPTS, load_script
 
-
-def load_script():
-    spec = importlib.util.spec_from_file_location("population_eval", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # its dataclasses look their module up
-    spec.loader.exec_module(module)
-    return module
+SCRIPT = SCRIPTS / "population_eval.py"
 
 
 def test_the_oracle_trains_on_the_person_itself_and_the_long_sessions_come_first(tmp_path: Path) -> None:
-    script = load_script()
+    script = load_script("population_eval")
     jobs = script.jobs_for("1003", tmp_path, across=True, extra=["controller.tune.evaluations=4"], oracle=True)
     by_name = {j.name: j for j in jobs}
     assert [j.name for j in jobs][:2] == ["sac_gru_across", "sac_gru_oracle"]

@@ -3,7 +3,6 @@ episode's MCAP file."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import subprocess
 import sys
@@ -13,16 +12,14 @@ import numpy as np
 import pytest
 
 from fesrl.logging.mcap_log import EpisodeWriter
+from tests.scripts import SCRIPTS, load_script
 
-SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "test_episode_anatomy.py"
+SCRIPT = SCRIPTS / "test_episode_anatomy.py"
 
 
 @pytest.fixture(scope="module")
 def anatomy_script():
-    spec = importlib.util.spec_from_file_location("test_episode_anatomy", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("test_episode_anatomy")
 
 
 def square(time_s: np.ndarray) -> np.ndarray:

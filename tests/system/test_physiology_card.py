@@ -125,15 +125,9 @@ def test_a_bad_person_value_is_one_clear_error(change: tuple, message: str) -> N
 
 def test_the_cards_verdict_fails_only_a_calibrated_preset() -> None:
     """A drawn person outside a target, or a test it cannot reach, is a fact about it; a calibrated one is a failure."""
-    import importlib.util
-    import sys
+    from tests.scripts import load_script
 
-    path = Path(__file__).resolve().parents[2] / "scripts" / "physiology_card.py"
-    spec = importlib.util.spec_from_file_location("physiology_card_script", path)
-    assert spec is not None and spec.loader is not None
-    card = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = card  # its dataclasses look their module up
-    spec.loader.exec_module(card)
+    card = load_script("physiology_card")
     Row = card.Row
     facts = [Row("population", "vertical", "slope", "<= 25", 35.8, False),
              Row("population", "cycling", "cadence_steps: reachable", ">= 45", 41.7, False, feasibility=True),
