@@ -1,10 +1,11 @@
 """Where a test's error lies, and how rested the muscles were when it started: one row per run and test episode.
 
 For each run directory (or a sweep or population directory holding them) and each ``episodes/eval_<test>.mcap``:
-the RMSE (deg); the share of the squared error within ``--window-s`` s after a target change (a step's transient,
-the first ``--window-s`` s of the episode included) and the share of time that is; the RMSE outside those windows;
-the lowest muscle fitness at the episode's first and last step (1 = rested; the stimulated muscles are the tired
-ones). Then, per role (the run directory's name, e.g. a population evaluation's ``sac_gru_across``), the medians.
+the RMSE (deg); the share of the squared error within ``--window-s`` s after a target step (its transient, from
+the end of the hold before it; the first ``--window-s`` s of the episode included) and the share of time that is;
+the RMSE outside those windows; the lowest muscle fitness at the episode's first and last step (1 = rested; the
+stimulated muscles are the tired ones). Then, per role (the run directory's name, e.g. a population evaluation's
+``sac_gru_across``), the medians.
 
     python scripts/test_episode_anatomy.py outputs/population_device32 [--tests square_70_20] [--out anatomy.json]
 """
@@ -12,6 +13,7 @@ ones). Then, per role (the run directory's name, e.g. a population evaluation's 
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import statistics
 import sys
@@ -19,15 +21,19 @@ from pathlib import Path
 
 import numpy as np
 
+from fesrl.eval.metrics import hold_segments, target_steps
 from fesrl.logging.mcap_read import read_episode
 
 
 def step_windows(time_s: np.ndarray, target: np.ndarray, window_s: float) -> np.ndarray:
-    """True at the steps where the target changed within the last ``window_s`` s (and in the first ``window_s``)."""
-    changed = np.flatnonzero(np.abs(np.diff(target)) > 1e-6) + 1
+    """True from the last sample of the hold before each target step (``fesrl.eval.metrics.target_steps``) until
+    ``window_s`` s after the step reaches its level, and in the first ``window_s`` s."""
+    holds = hold_segments(target)
+    hold_before = {start: previous_stop - 1 for (_, previous_stop), (start, _) in itertools.pairwise(holds)}
     inside = time_s - time_s[0] < window_s
-    for index in changed:
-        inside |= (time_s >= time_s[index - 1]) & (time_s - time_s[index] < window_s)
+    for step in target_steps(target):
+        begin = time_s[hold_before.get(step.start, step.start)]
+        inside |= (time_s >= begin) & (time_s - time_s[step.start] < window_s)
     return inside
 
 
