@@ -72,10 +72,9 @@ TABLE_METRICS = ("rmse", "max_overshoot", "stimulation_total_variation")
 """The README results table's columns, kept per controller and test (with ``final_force_percent``)."""
 
 
-def eval_metrics(run_dir: Path) -> dict[str, dict[str, object]]:
-    """``{"<controller>/<trajectory>": {metric: value}}`` from a run's ``metrics.json``: the controller's evaluation
-    and the baseline PID's, the README table's columns."""
-    metrics = json.loads((run_dir / "metrics.json").read_text())
+def eval_metrics(metrics: dict) -> dict[str, dict[str, object]]:
+    """``{"<controller>/<trajectory>": {metric: value}}`` from a run's ``metrics.json`` record: the controller's
+    evaluation and the baseline PID's, the README table's columns."""
     sources = {metrics["controller"]: metrics.get("eval") or {}, "baseline_pid": metrics.get("baseline_pid") or {}}
     return {f"{who}/{name}": {k: m[k] for k in (*TABLE_METRICS, "final_force_percent") if k in m}
             for who, tests in sources.items() for name, m in tests.items()}  # fmt: skip
@@ -95,8 +94,9 @@ def finish(jobs: dict[str, tuple[subprocess.Popen, float, Path, Path]]) -> dict[
         if job.returncode != 0:
             tail = log.read_text().strip().splitlines()[-1:] or ["(no output)"]
             sys.exit(f"bench_run: the {name} job exited {job.returncode}: {tail[0]}")
-        own = json.loads((run_dir / "metrics.json").read_text()).get("wall_s")
-        results[name] = {"wall_s": ended[name] - start, "run_wall_s": own, "metrics": eval_metrics(run_dir)}
+        record = json.loads((run_dir / "metrics.json").read_text())
+        results[name] = {"wall_s": ended[name] - start, "run_wall_s": record.get("wall_s"),
+                         "metrics": eval_metrics(record)}  # fmt: skip
     return results
 
 
