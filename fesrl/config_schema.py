@@ -176,6 +176,9 @@ class EnvConfig:
     """Tracking error (deg or RPM) that costs one reward unit."""
     stimulation_change_weight: float = at_least(0.0, 2.0)
     """Reward cost on mean|a[t]-a[t-1]|; 0 is the paper's reward."""
+    target_preview_s: list[float] = field(default_factory=list)
+    """The target this far ahead (s, whole control periods, increasing, at most 5 s) in the observation; [] is the
+    paper's observation (``fesrl.envs.tasks.with_target_preview``)."""
 
 
 @dataclass

@@ -85,6 +85,8 @@ class FlatTransitions(NamedTuple):
         next_tracked: tracked value at step ``t + 1``, float32 ``(N,)``.
         masks: action mask at step ``t`` (1 where a channel may be stimulated), float32 ``(N, channels)``.
         next_masks: action mask at step ``t + 1``, float32 ``(N, channels)``.
+        previews: the target previews of step ``t`` (``TaskSpec.preview_steps``), float32 ``(N, previews)``.
+        next_previews: those of step ``t + 1``, float32 ``(N, previews)``.
     """
 
     reps: np.ndarray
@@ -99,6 +101,8 @@ class FlatTransitions(NamedTuple):
     next_tracked: np.ndarray
     masks: np.ndarray
     next_masks: np.ndarray
+    previews: np.ndarray
+    next_previews: np.ndarray
 
 
 def hindsight_targets(episode: Episode, spec: TaskSpec, offset_steps: int = 1) -> tuple[np.ndarray, np.ndarray]:
@@ -147,6 +151,7 @@ def flatten_episodes(
             raise ValueError(f"{len(rep)} representations for {len(episode.obs)} observations")
         target = episode.obs[:, spec.target_index].astype(np.float32)
         tracked = episode.obs[:, spec.tracked_index].astype(np.float32)
+        previews = episode.obs[:, list(spec.preview_indices)].astype(np.float32)
         if action_mask is None:
             masks = np.ones((len(episode.obs), episode.actions.shape[1]), dtype=np.float32)
         else:
@@ -165,11 +170,16 @@ def flatten_episodes(
                 next_tracked=tracked[1:],
                 masks=masks[:-1],
                 next_masks=masks[1:],
+                previews=previews[:-1],
+                next_previews=previews[1:],
             )
         )
     if her:
         for real, episode in zip(list(parts), episodes, strict=True):
             reached, next_reached = hindsight_targets(episode, spec, her_offset_steps)
+            ahead = [hindsight_targets(episode, spec, her_offset_steps + k) for k in spec.preview_steps]
+            previews = np.stack([now for now, _ in ahead], axis=1) if ahead else real.previews
+            next_previews = np.stack([then for _, then in ahead], axis=1) if ahead else real.next_previews
             previous = np.concatenate([np.zeros_like(episode.actions[:1]), episode.actions[:-1]])
             reward = reward_terms(episode.obs[1:, spec.tracked_index], reached, episode.actions, spec, previous)
             reward = reward["total"]
@@ -179,28 +189,35 @@ def flatten_episodes(
                     rewards=reward.astype(np.float32),
                     next_targets=next_reached,
                     hindsight=np.ones(episode.num_steps, dtype=bool),
+                    previews=previews,
+                    next_previews=next_previews,
                 )
             )
     return FlatTransitions(*(np.concatenate(column) for column in zip(*parts, strict=True)))
 
 
 def goal_features(
-    scaler: ObservationScaler, tracked: np.ndarray, target: np.ndarray, error_input: bool
+    scaler: ObservationScaler, tracked: np.ndarray, target: np.ndarray, error_input: bool,
+    previews: np.ndarray | None = None,
 ) -> np.ndarray:
-    """What the networks see of the target: ``target_norm``, then (if ``error_input``) the error feature.
+    """What the networks see of the target: ``target_norm``, then (if ``error_input``) the error feature, then each
+    preview's ``target_norm``.
 
     Args:
         scaler: the task's normalisation.
         tracked: measured tracked value (physical unit), shape ``(N,)``.
         target: target (same unit), shape ``(N,)``.
         error_input: add :meth:`ObservationScaler.error_feature`.
+        previews: the target ahead (same unit), shape ``(N, previews)``; None: none.
 
     Returns:
-        float32 ``(N, 1)`` or ``(N, 2)``.
+        float32 ``(N, 1 + error_input + previews)``.
     """
     columns = [scaler.target_norm(target)]
     if error_input:
         columns.append(scaler.error_feature(tracked, target))
+    if previews is not None:
+        columns.extend(scaler.target_norm(previews[:, k]) for k in range(previews.shape[1]))
     return np.stack(columns, axis=-1)
 
 
@@ -216,8 +233,8 @@ class FlatBuffer:
     def __init__(self, transitions: FlatTransitions, scaler: ObservationScaler, error_input: bool = False) -> None:
         self.transitions = transitions
         t = transitions
-        goal = goal_features(scaler, t.tracked, t.targets, error_input)
-        next_goal = goal_features(scaler, t.next_tracked, t.next_targets, error_input)
+        goal = goal_features(scaler, t.tracked, t.targets, error_input, t.previews)
+        next_goal = goal_features(scaler, t.next_tracked, t.next_targets, error_input, t.next_previews)
         self.obs = torch.from_numpy(np.concatenate([t.reps, goal], axis=1))
         self.next_obs = torch.from_numpy(np.concatenate([t.next_reps, next_goal], axis=1))
         self.actions = torch.from_numpy(np.ascontiguousarray(transitions.actions, dtype=np.float32))

@@ -103,6 +103,11 @@ def checked_checkpoint(
     assert isinstance(meta, dict)
     if saved_task.name != expected_task.name:
         raise CheckpointError(f"checkpoint {path} is for task '{saved_task.name}', expected '{expected_task.name}'")
+    if saved_task.preview_steps != expected_task.preview_steps:
+        raise CheckpointError(
+            f"checkpoint {path} sees the target {list(saved_task.preview_steps)} control periods ahead, the task "
+            f"{list(expected_task.preview_steps)}: set scenario.env.target_preview_s to the checkpoint's"
+        )
     if meta["obs_dim"] != len(expected_task.obs_names):
         raise CheckpointError(
             f"checkpoint {path} has obs dim {meta['obs_dim']}, task '{expected_task.name}' has "

@@ -57,7 +57,7 @@ class SACGRUAgent:
             rep_dim = self.scaler.feature_dim
             if config.use_gru:
                 rep_dim = config.gru_hidden + (self.scaler.feature_dim if config.observation_input else 0)
-            goal_dim = 2 if config.error_input else 1
+            goal_dim = (2 if config.error_input else 1) + len(task.preview_steps)
             if config.incremental_step is not None:
                 rep_dim += channels  # the intensity delivered at the previous action
             self.nets = SACNets.build(rep_dim + goal_dim, channels, config.hidden_sizes, config.initial_alpha)
@@ -131,7 +131,8 @@ class SACGRUAgent:
             rep = torch.cat([rep, torch.from_numpy(self._last_delivered.astype(np.float32))])
         tracked = obs[self.task.tracked_index : self.task.tracked_index + 1]
         target = obs[self.task.target_index : self.task.target_index + 1]
-        goal = torch.from_numpy(goal_features(self.scaler, tracked, target, self.config.error_input)[0])
+        previews = obs[None, list(self.task.preview_indices)]
+        goal = torch.from_numpy(goal_features(self.scaler, tracked, target, self.config.error_input, previews)[0])
         return torch.cat([rep, goal])[None], features
 
     def act(self, obs: np.ndarray, explore: bool = False) -> np.ndarray:

@@ -5,8 +5,8 @@ layer after it maps the hidden state to ``s[t+1]`` while it is trained; its hidd
 
 Our reading, fixed here so that acting, encoding and training agree:
 
-* the GRU reads only the *measured* part of the observation, never the target: the target is exogenous, and a
-  hidden state that had seen it would contradict a hindsight copy whose target was replaced;
+* the GRU reads only the *measured* part of the observation, never the target (nor its previews): the target is
+  exogenous, and a hidden state that had seen it would contradict a hindsight copy whose target was replaced;
 * training (teacher forcing on stored episodes): ``h[t] = GRU(h[t-1], [s[t], a[t]])`` with ``h[-1] = 0``, and
   ``head(h[t])`` predicts ``s[t+1]``; truncated BPTT over windows of ``bptt_steps``, the hidden state carried
   (detached) from one window to the next so that each window starts from the full history;
@@ -34,7 +34,7 @@ ERROR_FEATURE_SCALES = 4.0
 
 
 class ObservationScaler:
-    """Fixed normalisation of a task's observation ``[measured..., target]``.
+    """Fixed normalisation of a task's observation ``[measured..., target, previews...]``.
 
     Args:
         spec: the task; its ``obs_low``/``obs_high`` map each non-periodic entry to [-1, 1].
@@ -43,7 +43,7 @@ class ObservationScaler:
     def __init__(self, spec: TaskSpec) -> None:
         self.spec = spec
         n = len(spec.obs_names)
-        self.measured_indices = tuple(i for i in range(n) if i != spec.target_index)
+        self.measured_indices = tuple(i for i in range(n) if i not in spec.goal_indices)
         self._linear = np.array([i for i in self.measured_indices if i not in spec.periodic_indices], dtype=int)
         self._periodic = np.array([i for i in self.measured_indices if i in spec.periodic_indices], dtype=int)
         low, high = np.asarray(spec.obs_low, np.float64), np.asarray(spec.obs_high, np.float64)

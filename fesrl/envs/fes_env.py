@@ -3,14 +3,16 @@
 Each step: the requested stimulation passes the safety gate (``fesrl.stim.limits``), the device model turns it into
 the pulses a stimulator delivers and the intensity of the person's curves they equal (``fesrl.envs.stimulation``;
 on hardware the driver runs the same device model), the plant holds it for one control period, and the task turns
-the measurement into the observation ``[measured..., target]`` (float32, physical units) and the reward. The
-reward of a step compares the measurement *after* the step with the target the controller was given *before* it (in
-the observation it acted on), so a hindsight copy with ``target[t] := measured[t+1]`` has zero tracking error.
+the measurement into the observation ``[measured..., target]`` (float32, physical units; with a target preview,
+``TaskSpec.preview_steps``, the target that many steps ahead after it) and the reward. The reward of a step
+compares the measurement *after* the step with the target the controller was given *before* it (in the observation
+it acted on), so a hindsight copy with ``target[t] := measured[t+1]`` has zero tracking error.
 """
 
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 from typing import Any, ClassVar
 
 import gymnasium as gym
@@ -51,6 +53,18 @@ def check_control_period(control_period_s: float, timestep_s: float | None) -> N
         raise ValueError(
             f"control_period_s={control_period_s} must be a whole multiple of the physics step ({timestep_s} s)"
         )
+
+
+def target_preview_bounds(task: TaskSpec, bounds: Sequence[float]) -> tuple[float, ...]:
+    """Observation bounds of ``task``: ``bounds`` as given, or, given for the observation without the target's
+    previews, with the target's bound repeated for each preview."""
+    bounds = tuple(float(b) for b in bounds)
+    missing = len(task.obs_names) - len(bounds)
+    if missing == len(task.preview_steps) and missing > 0:
+        bounds += (bounds[task.target_index],) * missing
+    if len(bounds) != len(task.obs_names):
+        raise ValueError(f"{len(bounds)} observation bounds for the {len(task.obs_names)} entries of '{task.name}'")
+    return bounds
 
 
 class FesEnv(gym.Env):
@@ -105,6 +119,7 @@ class FesEnv(gym.Env):
         n_ch = len(self.channel_names)
         self.action_space = gym.spaces.Box(0.0, 1.0, shape=(n_ch,), dtype=np.float32)
         low, high = observation_bounds or (task.obs_low, task.obs_high)
+        low, high = target_preview_bounds(task, low), target_preview_bounds(task, high)
         self._obs_low = np.asarray(low, dtype=np.float32)
         self._obs_high = np.asarray(high, dtype=np.float32)
         self.observation_space = gym.spaces.Box(self._obs_low, self._obs_high, dtype=np.float32)
@@ -222,6 +237,9 @@ class FesEnv(gym.Env):
         obs = np.empty(len(self._obs_low), dtype=np.float32)
         obs[: len(measurement.values)] = measurement.values
         obs[self.task.target_index] = target
+        last = len(self._targets) - 1  # past the trajectory's end its last target is held
+        for index, ahead in zip(self.task.preview_indices, self.task.preview_steps, strict=True):
+            obs[index] = self._targets[min(self._step_index + ahead, last)]
         return np.minimum(np.maximum(obs, self._obs_low), self._obs_high)
 
     def _info(

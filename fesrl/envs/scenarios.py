@@ -8,7 +8,7 @@ from typing import Any
 
 from fesrl.envs.fes_env import FesEnv
 from fesrl.envs.stimulation import SimulatedStimulator
-from fesrl.envs.tasks import TaskSpec, arm_task, cycling_task
+from fesrl.envs.tasks import TaskSpec, arm_task, cycling_task, preview_steps_of, with_target_preview
 from fesrl.envs.trajectories import RandomTrajectoryConfig
 from fesrl.packaged_config import scenario_control_period_s
 from fesrl.physiology.fatigue import FATIGUE_MODELS, RienerParams
@@ -141,6 +141,7 @@ def make_env(
     off_below: float = OFF_BELOW,
     error_scale: float = 2.0,
     stimulation_change_weight: float = 2.0,
+    target_preview_s: Sequence[float] = (),
     device: str = "ideal",
     modulation: str = "charge",
     current_range: Sequence[float] | None = None,
@@ -163,6 +164,8 @@ def make_env(
         error_scale: tracking error (deg or RPM) that costs one reward unit.
         stimulation_change_weight: weight of the reward cost on ``mean|a[t] - a[t-1]|``; 2.0 is ``fesrl run``'s
             default (``scenario.env.stimulation_change_weight``; a test keeps the two equal), 0 the paper's.
+        target_preview_s: the target this far ahead (s, whole control periods) appended to the observation (none,
+            the paper's, by default; ``fesrl.envs.tasks.with_target_preview``).
         device: the device model between the gate and the person: ``ideal`` (any current and pulse width),
             ``rehastim1`` or ``rehastim2`` (their current and pulse-width steps; ``fesrl.envs.stimulation``).
         modulation: what the intensity modulates: ``current``, ``pulse_width`` or ``charge`` (the default, as on
@@ -186,6 +189,8 @@ def make_env(
 
         plant = ArmPlant(scenario, body, random_initial_fitness=random_initial_fitness)  # type: ignore[arg-type]
         task = arm_task(scenario, error_scale, stimulation_change_weight)
+    period = defaults.control_period_s if control_period_s is None else control_period_s
+    task = with_target_preview(task, preview_steps_of(target_preview_s, period))
     limits = StimulationLimits(
         max_intensity=tuple(max_intensity) if isinstance(max_intensity, list | tuple) else max_intensity,
         max_slew_per_s=max_slew_per_s,
@@ -204,7 +209,7 @@ def make_env(
         task,
         defaults.training_targets,
         stimulator=SimulatedStimulator(device, modulation, ranges, reference, off_below),
-        control_period_s=defaults.control_period_s if control_period_s is None else control_period_s,
+        control_period_s=period,
         episode_s=episode_s,
         limits=limits,
         observation_bounds=defaults.observation_bounds,

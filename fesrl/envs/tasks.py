@@ -11,6 +11,9 @@ on every channel, and keeps rewards of order 1-10 so that critics need no reward
 
 from __future__ import annotations
 
+import dataclasses
+import itertools
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Literal
 
@@ -21,7 +24,8 @@ StimulationCost = Literal["square", "mean"]
 
 @dataclass(frozen=True)
 class TaskSpec:
-    """Layout and scales of one scenario's observation ``[measured..., target]``, all float32, physical units.
+    """Layout and scales of one scenario's observation ``[measured..., target, previews...]``, all float32, physical
+    units.
 
     Attributes:
         name: scenario name (``vertical``, ``horizontal``, ``cycling``).
@@ -37,6 +41,8 @@ class TaskSpec:
         unit: unit of the tracked quantity, for tables (``deg`` or ``RPM``).
         change_weight: weight of an optional stimulation-change cost ``mean_c |a[t] - a[t-1]|`` (0, the paper's
             reward, by default); it discourages chattering stimulation, which the paper's RL did not show.
+        preview_steps: the target this many control periods ahead, one observation entry each after the target
+            (none, the paper's observation, by default; ``with_target_preview``). The reward uses the target alone.
     """
 
     name: str
@@ -50,10 +56,16 @@ class TaskSpec:
     stimulation_cost: StimulationCost
     unit: str
     change_weight: float = 0.0
+    preview_steps: tuple[int, ...] = ()
 
     def __post_init__(self) -> None:
         if not self.change_weight >= 0:
             raise ValueError(f"change_weight must be >= 0, got {self.change_weight}")
+        steps = self.preview_steps
+        if any(not isinstance(k, int) or k < 1 for k in steps) or any(b <= a for a, b in itertools.pairwise(steps)):
+            raise ValueError(f"preview_steps must be increasing whole numbers >= 1, got {steps}")
+        if self.preview_indices and self.preview_indices[-1] >= len(self.obs_names):
+            raise ValueError(f"preview_steps {steps} need {len(steps)} observation entries after the target")
         n = len(self.obs_names)
         if len(self.obs_low) != n or len(self.obs_high) != n:
             raise ValueError(f"obs_low/obs_high need {n} entries, got {len(self.obs_low)}/{len(self.obs_high)}")
@@ -61,6 +73,57 @@ class TaskSpec:
             raise ValueError(f"error_scale must be > 0, got {self.error_scale}")
         if self.stimulation_cost not in ("square", "mean"):
             raise ValueError(f"stimulation_cost must be 'square' or 'mean', got {self.stimulation_cost!r}")
+
+    @property
+    def preview_indices(self) -> tuple[int, ...]:
+        """Observation entries of the previewed targets, in ``preview_steps`` order (right after the target)."""
+        return tuple(range(self.target_index + 1, self.target_index + 1 + len(self.preview_steps)))
+
+    @property
+    def goal_indices(self) -> tuple[int, ...]:
+        """Entries the controller is given rather than measures: the target, then its previews."""
+        return (self.target_index, *self.preview_indices)
+
+
+def with_target_preview(spec: TaskSpec, preview_steps: tuple[int, ...]) -> TaskSpec:
+    """``spec`` with the target ``preview_steps`` control periods ahead appended to the observation (after the
+    target, which must be its last entry), each with the target's range; ``spec`` itself without previews."""
+    if not preview_steps:
+        return spec
+    if spec.preview_steps or spec.target_index != len(spec.obs_names) - 1:
+        raise ValueError(f"task '{spec.name}' already has previews or its target is not its last entry")
+    name = spec.obs_names[spec.target_index]
+    count = len(preview_steps)
+    return dataclasses.replace(
+        spec,
+        obs_names=spec.obs_names + tuple(f"{name}_ahead_{k}_steps" for k in preview_steps),
+        obs_low=spec.obs_low + (spec.obs_low[spec.target_index],) * count,
+        obs_high=spec.obs_high + (spec.obs_high[spec.target_index],) * count,
+        preview_steps=tuple(int(k) for k in preview_steps),
+    )
+
+
+MAX_PREVIEW_S = 5.0
+"""Longest target preview accepted (s); ours: it bounds the observation, and is many times the arm's response to a
+step (activation time constant 0.26 s), so a longer one shows only changes a controller need not act on yet."""
+
+
+def preview_steps_of(preview_s: Sequence[float], control_period_s: float) -> tuple[int, ...]:
+    """Previews given in s as whole control periods; ``ValueError`` naming the value that is not one, not
+    increasing, or outside (0, ``MAX_PREVIEW_S``]."""
+    steps: list[int] = []
+    for seconds in preview_s:
+        value = float(seconds)
+        if not 0.0 < value <= MAX_PREVIEW_S:
+            raise ValueError(f"target_preview_s={list(preview_s)}: {seconds} must be in (0, {MAX_PREVIEW_S:g}] s")
+        count = round(value / control_period_s)
+        if abs(count * control_period_s - value) > 1e-9:
+            raise ValueError(f"target_preview_s={list(preview_s)}: {seconds} s is not a whole number of control "
+                             f"periods ({control_period_s:g} s)")  # fmt: skip
+        if steps and count <= steps[-1]:
+            raise ValueError(f"target_preview_s={list(preview_s)} must increase")
+        steps.append(count)
+    return tuple(steps)
 
 
 def reward_terms(

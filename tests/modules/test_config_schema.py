@@ -17,8 +17,10 @@ CHECKED_ELSEWHERE = {EmulatorConfig: "fesrl.emulator.command.PersonConfig", Stai
                      AgentConfig: "SACGRUConfig"}  # fmt: skip
 """Schemas whose numbers another dataclass checks when it is built from them."""
 LISTS_CHECKED_ELSEWHERE = {"RehaStimConfig.current_min_ma", "RehaStimConfig.current_max_ma",
-                           "RehaStimConfig.pulse_width_us", "SensorConfig.axis"}  # fmt: skip
-"""Lists of numbers checked as a whole (``fesrl.runner.hardware_config``: per channel against the device; the axis)."""
+                           "RehaStimConfig.pulse_width_us", "SensorConfig.axis",
+                           "EnvConfig.target_preview_s", "CyclingEnvConfig.target_preview_s"}  # fmt: skip
+"""Lists of numbers checked as a whole (``fesrl.runner.hardware_config``: per channel against the device; the axis;
+``fesrl.runner.checks.check_physics_step``: the target preview against the control period)."""
 
 
 def schemas() -> list[type]:

@@ -133,6 +133,8 @@ def test_cfg_job_prints_the_config(tmp_path: Path) -> None:
         (["progress=maybe"], "progress='maybe' must be true or false"),
         (["progress=1"], "progress=1 must be true or false"),
         (["controller=pid", "scenario.env.control_period_s=1.5"], "scenario.env.control_period_s=1.5 must be <= 1.0"),
+        (["controller=pid", "scenario.env.target_preview_s=[0.25]"],
+         "scenario.env.target_preview_s=[0.25]: 0.25 s is not a whole number of control periods (0.1 s)"),
     ],
 )
 @pytest.mark.slow

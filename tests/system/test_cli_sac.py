@@ -117,6 +117,25 @@ def test_mismatched_or_broken_checkpoint_is_one_line_exit_2(tmp_path: Path) -> N
 
 
 @pytest.mark.slow
+def test_a_policy_trained_with_a_target_preview_is_evaluated_with_it_and_refused_without(tmp_path: Path) -> None:
+    run, preview = tmp_path / "run", "scenario.env.target_preview_s=[0.3,0.8]"
+    assert fesrl("train", "controller.train.episodes=1", *TINY, preview, f"hydra.run.dir={run}",
+                 cwd=tmp_path).returncode == 0  # fmt: skip
+    trajectory = tmp_path / "steps.csv"
+    trajectory.write_text("time_s,target\n0,30\n2,30\n2.1,60\n4,60\n")
+    checkpoint = f"controller.checkpoint={run / 'checkpoints' / 'latest.pt'}"
+    evaluated = tmp_path / "eval"
+    result = fesrl("eval", checkpoint, preview, f"task.trajectory={trajectory}", f"hydra.run.dir={evaluated}",
+                   "progress=false", cwd=tmp_path)  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    assert json.loads((evaluated / "metrics.json").read_text())["eval"]["steps"]["rmse"] > 0
+    result = fesrl("eval", checkpoint, f"task.trajectory={trajectory}", cwd=tmp_path)
+    lines = result.stderr.strip().splitlines()
+    assert result.returncode == 2 and len(lines) == 1, result.stderr
+    assert "sees the target [3, 8] control periods ahead, the task []: set scenario.env.target_preview_s" in lines[0]
+
+
+@pytest.mark.slow
 def test_resume_says_when_nothing_is_left_and_refuses_settings_the_checkpoint_ignores(tmp_path: Path) -> None:
     run = tmp_path / "run"
     assert fesrl("train", "controller.train.episodes=1", *TINY, f"hydra.run.dir={run}", cwd=tmp_path).returncode == 0
