@@ -35,6 +35,7 @@ SKIP_DIRS = frozenset({".submitit", ".hydra", "baseline_pid", "episodes", "figur
 JOB_DIR = re.compile(r"^(\d+)_")
 VARIANT_KEYS = frozenset({
     "scenario.env.stimulation_change_weight", "scenario.env.error_scale", "scenario.env.crank_load_nm_s_rad",
+    "scenario.env.target_preview_s",
     "controller.agent.her", "controller.agent.action_pattern", "controller.agent.observation_input",
     "controller.agent.error_input", "controller.agent.target_entropy_per_channel", "controller.agent.use_gru",
     "controller.agent.her_offset_steps", "controller.agent.smooth_temporal", "controller.agent.smooth_spatial",
