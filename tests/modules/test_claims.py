@@ -139,9 +139,9 @@ def test_variant_labels_come_from_the_compared_overrides_only(tmp_path: Path) ->
                  "person.fatigue.model=3cc", "command=run"]  # fmt: skip
     (tmp_path / ".hydra" / "overrides.yaml").write_text(yaml.safe_dump(overrides))
     assert variant(tmp_path) == "stimulation_change_weight=8.0, paper_exact, her=false, model=3cc"
-    (tmp_path / ".hydra" / "overrides.yaml").write_text(yaml.safe_dump(["scenario.env.target_preview_s=[0.3,0.8]"]))
-    assert variant(tmp_path) == "target_preview_s=[0.3,0.8]"  # a preview run is not pooled with the default's
     assert run_label("sac_gru", "run", {}, tmp_path).startswith("sac_gru [stimulation_change_weight=8.0, ")
     (tmp_path / ".hydra" / "overrides.yaml").write_text(yaml.safe_dump(["seed=1", "profile=quick"]))
     assert run_label("pid", "run", {}, tmp_path) == PID_TUNED
+    (tmp_path / ".hydra" / "overrides.yaml").write_text(yaml.safe_dump(["scenario.env.target_preview_s=[0.3,0.8]"]))
+    assert variant(tmp_path) == "target_preview_s=[0.3,0.8]"  # a preview run is not pooled with the default's
     assert variant(tmp_path / "nosuch") == ""
