@@ -119,6 +119,26 @@ def check_pid(cfg: DictConfig) -> None:
     bounds = cfg.controller.tune.log10_gain_bounds
     if not bounds.low < bounds.high:
         raise ConfigError(f"controller.tune.log10_gain_bounds: low={bounds.low} must be < high={bounds.high}")
+    check_target_lead(cfg)
+
+
+def check_target_lead(cfg: DictConfig) -> None:
+    """``controller.target_lead_s`` is 0 or whole control periods that ``scenario.env.target_preview_s`` shows (the
+    PID reads the target ahead from the observation)."""
+    from fesrl.envs.tasks import preview_steps_of
+
+    lead_s, period = float(cfg.controller.target_lead_s), float(cfg.scenario.env.control_period_s)
+    if not lead_s:
+        return
+    try:
+        lead = preview_steps_of([lead_s], period, "controller.target_lead_s")[0]
+        previews = preview_steps_of(cfg.scenario.env.target_preview_s, period)
+    except ValueError as error:
+        raise ConfigError(str(error)) from None
+    if lead not in previews:
+        shown = list(cfg.scenario.env.target_preview_s)
+        raise ConfigError(f"controller.target_lead_s={lead_s} must be one of scenario.env.target_preview_s={shown}: "
+                          "the PID reads the target ahead from the observation")  # fmt: skip
 
 
 def check_sac(cfg: DictConfig) -> None:

@@ -303,6 +303,8 @@ class PidControllerConfig:
     gains: str | None = None
     derivative_filter_s: float | None = at_least(0.0, 0.0)
     """Low-pass (s) before the derivative; null: the scenario's shipped one (its pairing, else 0)."""
+    target_lead_s: float = at_least(0.0, 0.0)
+    """The error against the target this far ahead (s; one of ``scenario.env.target_preview_s``); 0: the target."""
     shipped_gains: GainsConfig = field(default_factory=GainsConfig)
     tune: TuneConfig = field(default_factory=TuneConfig)
 

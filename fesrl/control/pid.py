@@ -29,7 +29,7 @@ import numpy as np
 from fesrl.atomic_io import write_atomic
 from fesrl.control.base import Transition
 from fesrl.control.pid_output import CyclingPattern, OutputMap, output_map_for
-from fesrl.envs.tasks import TaskSpec, arm_task, cycling_task
+from fesrl.envs.tasks import TaskSpec, arm_task, cycling_task, with_target_preview
 from fesrl.packaged_config import packaged, scenario_control_period_s
 
 SCENARIOS = ("vertical", "horizontal", "cycling")
@@ -85,18 +85,24 @@ class PidConfig:
             acts on; 0 differentiates the raw measurement.
         bias: feed-forward offset added to the output before clamping (intensity); 0: the integrator carries the
             load (gravity on the vertical arm) by itself.
+        target_lead_steps: the error is taken against the target this many control periods ahead (one of the
+            observation's previews, ``TaskSpec.preview_steps``); 0: the target now.
     """
 
     output_min: float = 0.0
     output_max: float = 1.0
     derivative_filter_s: float = 0.0
     bias: float = 0.0
+    target_lead_steps: int = 0
 
     def __post_init__(self) -> None:
         if not self.output_min < self.output_max:
             raise ValueError(f"output_min ({self.output_min}) must be < output_max ({self.output_max})")
         if not self.derivative_filter_s >= 0:
             raise ValueError(f"derivative_filter_s must be >= 0, got {self.derivative_filter_s}")
+        if isinstance(self.target_lead_steps, bool) or not isinstance(self.target_lead_steps, int) \
+                or self.target_lead_steps < 0:
+            raise ValueError(f"target_lead_steps must be a whole number >= 0, got {self.target_lead_steps!r}")
 
     @classmethod
     def for_scenario(cls, scenario: str, **overrides: float) -> PidConfig:
@@ -170,6 +176,17 @@ def _task(scenario: str) -> TaskSpec:
     return cycling_task() if scenario == "cycling" else arm_task(scenario)
 
 
+def lead_target_index(task: TaskSpec, lead_steps: int) -> int:
+    """The observation entry of ``task``'s target ``lead_steps`` control periods ahead (0: the target itself);
+    ``ValueError`` when the observation has no such preview."""
+    if lead_steps == 0:
+        return task.target_index
+    if lead_steps not in task.preview_steps:
+        raise ValueError(f"a PID leading the target by {lead_steps} control period(s) needs that preview in the "
+                         f"observation, which has {list(task.preview_steps)}")  # fmt: skip
+    return task.preview_indices[task.preview_steps.index(lead_steps)]
+
+
 def shipped_gains(scenario: str) -> PidGains:
     """The shipped gains of ``scenario``: ``shipped_gains`` of the packaged
     ``configs/pairings/controller_scenario/pid_<scenario>.yaml``, the one place they are written."""
@@ -203,6 +220,8 @@ class PidController:
         config: fixed PID settings; ``None`` for ``PidConfig.for_scenario(scenario)``.
         output_map: how the output becomes stimulation per channel (``fesrl.control.pid_output``); ``None`` for the
             scenario's, ``output_map_for(scenario, dt_s)`` (a cycling pattern read half a control period ahead).
+        preview_steps: the target previews of the observations it is given (``TaskSpec.preview_steps``: the env's
+            ``task.preview_steps``); ``config.target_lead_steps`` must be one of them.
     """
 
     def __init__(
@@ -212,6 +231,7 @@ class PidController:
         dt_s: float | None = None,
         config: PidConfig | None = None,
         output_map: OutputMap | None = None,
+        preview_steps: tuple[int, ...] = (),
     ) -> None:
         _check_scenario(scenario)
         self.scenario = scenario
@@ -220,7 +240,10 @@ class PidController:
         if not self.dt_s > 0:
             raise ValueError(f"dt_s must be > 0, got {self.dt_s}")
         self.config = PidConfig.for_scenario(scenario) if config is None else config
-        self.task = _task(scenario)
+        self.task = with_target_preview(_task(scenario), tuple(preview_steps))
+        self.target_index = lead_target_index(self.task, self.config.target_lead_steps)
+        """The observation entry the error is taken against: the target, or its preview ``target_lead_steps``
+        ahead."""
         self.output_map = output_map_for(scenario, self.dt_s) if output_map is None else output_map
         self.channels = self.output_map.channels
         self.state = PidState()
@@ -238,7 +261,7 @@ class PidController:
         """Intensity per channel (float32, ``(channels,)``) for ``obs = [measured..., target]``; ``explore`` is
         ignored (a PID is deterministic)."""
         values = np.asarray(obs, dtype=np.float64)
-        measured, target = float(values[self.task.tracked_index]), float(values[self.task.target_index])
+        measured, target = float(values[self.task.tracked_index]), float(values[self.target_index])
         self.last_output, self.state = pid_step(
             self.state, target - measured, measured, self.dt_s, self.gains, self.config
         )
@@ -280,6 +303,7 @@ class PidController:
         path: Path,
         expected_scenario: str | None = None,
         expected_dt_s: float | None = None,
+        preview_steps: tuple[int, ...] = (),
     ) -> PidController:
         """A controller from a file written by :meth:`save`, with its scenario's output map (``output_map_for``, a
         cycling pattern read at the file's ``pattern_lookahead_s``).
@@ -304,8 +328,13 @@ class PidController:
             raise PidFileError(f"PID file {path} has broken contents: {exc}") from exc
         if expected_scenario is not None and scenario != expected_scenario:
             raise PidFileError(f"PID file {path} is for scenario '{scenario}', expected '{expected_scenario}'")
+        if config.target_lead_steps and config.target_lead_steps not in preview_steps:
+            raise PidFileError(f"PID file {path} leads the target by {config.target_lead_steps} control period(s): "
+                               f"set scenario.env.target_preview_s to include it (this run's previews: "
+                               f"{list(preview_steps)} periods)")  # fmt: skip
         try:
-            controller = cls(scenario, gains, dt_s, config, output_map_for(scenario, dt_s, lookahead_s))
+            controller = cls(scenario, gains, dt_s, config, output_map_for(scenario, dt_s, lookahead_s),
+                             preview_steps)  # fmt: skip
         except ValueError as exc:
             raise PidFileError(f"PID file {path} has broken contents: {exc}") from exc
         if expected_dt_s is not None and not abs(dt_s - expected_dt_s) <= DT_TOLERANCE_S:

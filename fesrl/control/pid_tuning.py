@@ -135,7 +135,8 @@ def episode_fitness(
     if key not in _WORKER_ENVS:
         _WORKER_ENVS[key] = make_env(scenario, **env_kwargs)
     env = _WORKER_ENVS[key]
-    controller = PidController(scenario, PidGains.from_array(gains), dt_s=env.unwrapped.dt, config=config)
+    controller = PidController(scenario, PidGains.from_array(gains), dt_s=env.unwrapped.dt, config=config,
+                               preview_steps=env.unwrapped.task.preview_steps)  # fmt: skip
     episode = run_episode(env, controller, seed=seed, options=training_episode_options(env, seed, rested))
     value = episode.rmse + change_penalty(episode.stimulation, tv_weight, env.unwrapped.task.error_scale)
     return value if math.isfinite(value) else FAILED_RMSE

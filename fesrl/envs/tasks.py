@@ -108,20 +108,23 @@ MAX_PREVIEW_S = 5.0
 step (activation time constant 0.26 s), so a longer one shows only changes a controller need not act on yet."""
 
 
-def preview_steps_of(preview_s: Sequence[float], control_period_s: float) -> tuple[int, ...]:
-    """Previews given in s as whole control periods; ``ValueError`` naming the value that is not one, not
-    increasing, or outside (0, ``MAX_PREVIEW_S``]."""
+def preview_steps_of(preview_s: Sequence[float], control_period_s: float,
+                     name: str = "target_preview_s") -> tuple[int, ...]:  # fmt: skip
+    """Previews given in s as whole control periods; ``ValueError`` naming the setting ``name`` (shown as a list,
+    or as its one value when ``name`` is not ``target_preview_s``) and the value that is not a whole number of
+    periods, not increasing, or outside (0, ``MAX_PREVIEW_S``]."""
+    shown = list(preview_s) if name == "target_preview_s" else preview_s[0]
     steps: list[int] = []
     for seconds in preview_s:
         value = float(seconds)
         if not 0.0 < value <= MAX_PREVIEW_S:
-            raise ValueError(f"target_preview_s={list(preview_s)}: {seconds} must be in (0, {MAX_PREVIEW_S:g}] s")
+            raise ValueError(f"{name}={shown}: {seconds} must be in (0, {MAX_PREVIEW_S:g}] s")
         count = round(value / control_period_s)
         if abs(count * control_period_s - value) > 1e-9:
-            raise ValueError(f"target_preview_s={list(preview_s)}: {seconds} s is not a whole number of control "
-                             f"periods ({control_period_s:g} s)")  # fmt: skip
+            raise ValueError(f"{name}={shown}: {seconds} s is not a whole number of control periods "
+                             f"({control_period_s:g} s)")  # fmt: skip
         if steps and count <= steps[-1]:
-            raise ValueError(f"target_preview_s={list(preview_s)} must increase")
+            raise ValueError(f"{name}={shown} must increase")
         steps.append(count)
     return tuple(steps)
 

@@ -13,6 +13,7 @@ from fesrl.control.pid import PidConfig, PidController, PidFileError, PidGains
 from fesrl.control.pid_output import output_map_for
 from fesrl.envs.fes_env import FesEnv
 from fesrl.envs.scenarios import make_env
+from fesrl.envs.tasks import preview_steps_of
 
 
 def model_scenario(cfg: DictConfig) -> str:
@@ -91,11 +92,20 @@ def envs_across_persons(cfg: DictConfig, kwargs: dict[str, Any], scenario: str) 
 
 def pid_config(cfg: DictConfig) -> PidConfig:
     """Fixed PID settings: the output range of the scenario's output map, ``controller.derivative_filter_s`` (null:
-    the scenario's shipped filter)."""
+    the scenario's shipped filter), ``controller.target_lead_s`` in control periods."""
+    lead_s = float(cfg.controller.target_lead_s)
+    period = float(cfg.scenario.env.control_period_s)
+    lead = preview_steps_of([lead_s], period, "controller.target_lead_s")[0] if lead_s else 0
+    settings: dict[str, Any] = {"target_lead_steps": lead}
     filter_s = cfg.controller.derivative_filter_s
-    if filter_s is None:
-        return PidConfig.for_scenario(model_scenario(cfg))
-    return PidConfig.for_scenario(model_scenario(cfg), derivative_filter_s=float(filter_s))
+    if filter_s is not None:
+        settings["derivative_filter_s"] = float(filter_s)
+    return PidConfig.for_scenario(model_scenario(cfg), **settings)
+
+
+def preview_steps(cfg: DictConfig) -> tuple[int, ...]:
+    """``scenario.env.target_preview_s`` in control periods: the previews of the env's observations."""
+    return preview_steps_of(cfg.scenario.env.target_preview_s, float(cfg.scenario.env.control_period_s))
 
 
 def build_pid(cfg: DictConfig, gains: PidGains | None = None) -> PidController:
@@ -109,7 +119,7 @@ def build_pid(cfg: DictConfig, gains: PidGains | None = None) -> PidController:
         shipped = cfg.controller.shipped_gains
         gains = PidGains(float(shipped.kp), float(shipped.ki), float(shipped.kd))
     dt_s = float(cfg.scenario.env.control_period_s)
-    return PidController(scenario, gains, dt_s, pid_config(cfg), output_map_for(scenario, dt_s))
+    return PidController(scenario, gains, dt_s, pid_config(cfg), output_map_for(scenario, dt_s), preview_steps(cfg))
 
 
 def load_gains_file(cfg: DictConfig, path: Path) -> PidController:
@@ -117,7 +127,8 @@ def load_gains_file(cfg: DictConfig, path: Path) -> PidController:
     control period; a ``ConfigError`` naming the file otherwise."""
     try:
         return PidController.load(path, expected_scenario=model_scenario(cfg),
-                                  expected_dt_s=float(cfg.scenario.env.control_period_s))  # fmt: skip
+                                  expected_dt_s=float(cfg.scenario.env.control_period_s),
+                                  preview_steps=preview_steps(cfg))  # fmt: skip
     except PidFileError as error:
         raise ConfigError(f"controller.gains={path}: {error}") from None
 
@@ -179,7 +190,8 @@ def check_checkpoint(cfg: DictConfig, path: Path, label: str) -> Any:
 
 def trained_pid(run_dir: Path, env: FesEnv, scenario: str) -> PidController:
     """The PID a tuning left in ``run_dir`` (``pid_gains.yaml``), checked against ``scenario`` and ``env.dt``."""
-    return PidController.load(run_dir / "pid_gains.yaml", expected_scenario=scenario, expected_dt_s=env.dt)
+    return PidController.load(run_dir / "pid_gains.yaml", expected_scenario=scenario, expected_dt_s=env.dt,
+                              preview_steps=env.task.preview_steps)  # fmt: skip
 
 
 def trained_sac(run_dir: Path, env: FesEnv, scenario: str) -> Any:

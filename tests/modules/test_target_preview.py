@@ -146,3 +146,24 @@ def test_the_agent_acts_on_the_previews_as_it_learns_from_them(tmp_path) -> None
         SACGRUAgent.load(tmp_path / "agent.pt", arm_task("vertical"), 1)
     with pytest.raises(CheckpointError, match=r"the task \[2, 8\]: set scenario.env.target_preview_s"):
         SACGRUAgent.load(tmp_path / "agent.pt", with_target_preview(arm_task("vertical"), (2, 8)), 1)
+
+
+def test_a_pid_with_a_lead_takes_its_error_against_the_previewed_target(tmp_path) -> None:
+    from fesrl.control.pid import PidConfig, PidController, PidFileError
+
+    config = PidConfig.for_scenario("vertical", target_lead_steps=3)
+    leading = PidController("vertical", config=config, preview_steps=PREVIEW)
+    plain = PidController("vertical")
+    obs = np.array([40.0, 0.0, 30.0, 70.0, 20.0], np.float32)  # the target now 30 deg, in 3 steps 70, in 8 steps 20
+    leading.reset(obs)
+    plain.reset(obs[:3])
+    for _ in range(3):
+        np.testing.assert_array_equal(leading.act(obs), plain.act(np.array([40.0, 0.0, 70.0], np.float32)))
+    with pytest.raises(ValueError, match=r"leading the target by 3 control period\(s\) needs that preview"):
+        PidController("vertical", config=config, preview_steps=(8,))
+    leading.save(tmp_path / "pid_gains.yaml")
+    assert PidController.load(tmp_path / "pid_gains.yaml", preview_steps=PREVIEW).config.target_lead_steps == 3
+    with pytest.raises(PidFileError, match=r"leads the target by 3 control period.*target_preview_s to include it"):
+        PidController.load(tmp_path / "pid_gains.yaml")
+    with pytest.raises(ValueError, match="target_lead_steps must be a whole number >= 0"):
+        PidConfig(target_lead_steps=-1)

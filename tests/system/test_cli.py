@@ -91,6 +91,27 @@ def test_tune_then_eval_with_the_tuned_gains_file(tmp_path: Path, short_csv: Pat
 
 
 @pytest.mark.slow
+def test_a_pid_tuned_with_a_target_lead_keeps_it_in_its_gains_file(tmp_path: Path, short_csv: Path) -> None:
+    preview, tune_dir = "scenario.env.target_preview_s=[0.3,0.8]", tmp_path / "tune"
+    result = fesrl(
+        "tune", "controller=pid", preview, "controller.target_lead_s=0.3", "controller.tune.evaluations=2",
+        "controller.tune.episodes_per_evaluation=1", "controller.tune.episode_s=5", "controller.tune.workers=1",
+        "progress=false", f"hydra.run.dir={tune_dir}", cwd=tmp_path,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    gains = tune_dir / "pid_gains.yaml"
+    assert json.loads(gains.read_text())["config"]["target_lead_steps"] == 3
+    eval_dir = tmp_path / "eval"
+    result = fesrl("eval", "controller=pid", f"controller.gains={gains}", preview, f"task.trajectory={short_csv}",
+                   f"hydra.run.dir={eval_dir}", cwd=tmp_path)  # fmt: skip
+    assert result.returncode == 0 and (eval_dir / "metrics.json").is_file(), result.stderr
+    result = fesrl("eval", "controller=pid", f"controller.gains={gains}", f"task.trajectory={short_csv}", cwd=tmp_path)
+    lines = result.stderr.strip().splitlines()
+    assert result.returncode == 2 and len(lines) == 1, result.stderr
+    assert "leads the target by 3 control period(s): set scenario.env.target_preview_s to include it" in lines[0]
+
+
+@pytest.mark.slow
 def test_multirun_sweeps_seeds(tmp_path: Path, short_csv: Path) -> None:
     sweep = tmp_path / "sweep"
     result = fesrl(
@@ -135,6 +156,10 @@ def test_cfg_job_prints_the_config(tmp_path: Path) -> None:
         (["controller=pid", "scenario.env.control_period_s=1.5"], "scenario.env.control_period_s=1.5 must be <= 1.0"),
         (["controller=pid", "scenario.env.target_preview_s=[0.25]"],
          "scenario.env.target_preview_s=[0.25]: 0.25 s is not a whole number of control periods (0.1 s)"),
+        (["controller=pid", "controller.target_lead_s=0.3"],
+         "controller.target_lead_s=0.3 must be one of scenario.env.target_preview_s=[]"),
+        (["controller=pid", "controller.target_lead_s=0.25", "scenario.env.target_preview_s=[0.3]"],
+         "controller.target_lead_s=0.25: 0.25 s is not a whole number of control periods (0.1 s)"),
     ],
 )
 @pytest.mark.slow

@@ -8,6 +8,7 @@ defaults:
 name: pid
 gains: null                 # a pid_gains.yaml written by `fesrl tune`; null: the scenario's shipped_gains
 derivative_filter_s: 0.0    # low-pass (s) on the measurement the derivative acts on (cycling's pairing: 0.1)
+target_lead_s: 0.0          # track the target this far ahead (s): one of scenario.env.target_preview_s; 0: the target now
 tune:
   evaluations: 150          # CMA-ES candidate evaluations (profile=paper: 300)
   episodes_per_evaluation: 4
