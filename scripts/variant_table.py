@@ -1,5 +1,6 @@
 """One table of labelled runs: each run's RMSE (deg) and stimulation TV per test, by person and seed, and each
-label's mean over its runs; written as JSON too. For comparisons of recipe variants on the same persons, e.g.::
+label's mean and median over its runs; written as JSON too. For comparisons of recipe variants on the same persons,
+e.g.::
 
     python scripts/variant_table.py --out outputs/robust/table.json \
         "recipe=outputs/robust/default_p1000_s0" "recipe=outputs/robust/default_p1001_s0" \
@@ -41,7 +42,8 @@ def parse_labelled(argument: str) -> tuple[str, Path]:
 
 
 def table(runs: dict[str, list[dict]], tests: list[str]) -> list[str]:
-    """Markdown lines: one row per run, then one mean row per label."""
+    """Markdown lines: one row per run, then one mean row and one median row per label (over its runs: over the
+    persons, for a population's)."""
     header = "| variant | person | seed | " + " | ".join(f"`{t}` RMSE / TV" for t in tests) + " |"
     lines = [header, "|---|---|---|" + "---|" * len(tests)]
     for label, rows in runs.items():
@@ -53,6 +55,11 @@ def table(runs: dict[str, list[dict]], tests: list[str]) -> list[str]:
                  for r in rows)) for t in tests]  # fmt: skip
         cells = " | ".join(f"**{rmse:.2f}** / {tv:.0f}" for rmse, tv in means)
         lines.append(f"| {label}: mean of {len(rows)} | | | {cells} |")
+    for label, rows in runs.items():
+        medians = [(statistics.median(r["tests"][t]["rmse"] for r in rows), statistics.median(r["tests"][t]["tv"]
+                   for r in rows)) for t in tests]  # fmt: skip
+        cells = " | ".join(f"**{rmse:.2f}** / {tv:.0f}" for rmse, tv in medians)
+        lines.append(f"| {label}: median of {len(rows)} | | | {cells} |")
     return lines
 
 

@@ -26,14 +26,18 @@ def test_rows_per_run_and_a_mean_per_label(tmp_path: Path) -> None:
     a = run_dir(tmp_path, "a", 0, 1000, {"ramp": 2.0, "square_70_20": 4.0})
     b = run_dir(tmp_path, "b", 1, 1001, {"ramp": 4.0, "square_70_20": 6.0})
     c = run_dir(tmp_path, "c", 0, None, {"ramp": 1.0, "square_70_20": 3.0})
+    d = run_dir(tmp_path, "d", 0, 1002, {"ramp": 9.0, "square_70_20": 8.0})
     out = tmp_path / "table.json"
     proc = subprocess.run([sys.executable, str(SCRIPT), "--out", str(out), f"recipe={a}", f"recipe={b}",
-                           f"oracle={c}"], capture_output=True, text=True)  # fmt: skip
+                           f"oracle={c}", f"recipe={d}"], capture_output=True, text=True)  # fmt: skip
     assert proc.returncode == 0, proc.stderr
     assert "| recipe | population-1001 | 1 | 4.00 / 40 | 6.00 / 60 |" in proc.stdout
-    assert "| recipe: mean of 2 | | | **3.00** / 30 | **5.00** / 50 |" in proc.stdout
+    assert "| recipe: mean of 3 | | | **5.00** / 50 | **6.00** / 60 |" in proc.stdout
+    assert "| recipe: median of 3 | | | **4.00** / 40 | **6.00** / 60 |" in proc.stdout
+    assert "| oracle: median of 1 | | | **1.00** / 10 | **3.00** / 30 |" in proc.stdout
     assert "| oracle | nominal | 0 | 1.00 / 10 | 3.00 / 30 |" in proc.stdout
-    assert [row["person"] for row in json.loads(out.read_text())["recipe"]] == ["population-1000", "population-1001"]
+    assert [row["person"] for row in json.loads(out.read_text())["recipe"]] == ["population-1000", "population-1001",
+                                                                             "population-1002"]
 
 
 def test_a_run_without_metrics_or_with_other_tests_is_one_line_and_exit_2(tmp_path: Path) -> None:
