@@ -43,7 +43,8 @@ from pathlib import Path
 from fesrl.plants.population import HELD_OUT_SEEDS
 
 SAC_ONLY = ("controller.train.", "controller.agent.")
-PID_ONLY = ("controller.tune.", "controller.gains", "controller.derivative_filter_s", "controller.shipped_gains")
+PID_ONLY = ("controller.tune.", "controller.gains", "controller.derivative_filter_s", "controller.shipped_gains",
+            "controller.target_lead_s")
 """Extra overrides of one controller's settings, passed to that controller's jobs only."""
 
 

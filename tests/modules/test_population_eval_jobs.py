@@ -15,13 +15,15 @@ SCRIPT = SCRIPTS / "population_eval.py"
 
 def test_the_oracle_trains_on_the_person_itself_and_the_long_sessions_come_first(tmp_path: Path) -> None:
     script = load_script("population_eval")
-    jobs = script.jobs_for("1003", tmp_path, across=True, extra=["controller.tune.evaluations=4"], oracle=True)
+    extra = ["controller.tune.evaluations=4", "controller.target_lead_s=0.3"]
+    jobs = script.jobs_for("1003", tmp_path, across=True, extra=extra, oracle=True)
     by_name = {j.name: j for j in jobs}
     assert [j.name for j in jobs][:2] == ["sac_gru_across", "sac_gru_oracle"]
     oracle = by_name["sac_gru_oracle"].args
     assert "controller.train.person=self" in oracle and "person.seed=1003" in oracle
     assert "controller.tune.evaluations=4" not in oracle  # a PID-only override stays with the PID's jobs
     assert "controller.tune.evaluations=4" in by_name["pid_fit"].args
+    assert "controller.target_lead_s=0.3" in by_name["pid_fit"].args and "controller.target_lead_s=0.3" not in oracle
     assert by_name["sac_gru_across_pretrained"].after == "sac_gru_across"
     kept = script.keep_only(jobs, ["sac_gru_oracle", "pid_fit"])
     assert [j.name for j in kept] == ["sac_gru_oracle", "pid_fit"]
