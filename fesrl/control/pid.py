@@ -176,6 +176,15 @@ def _task(scenario: str) -> TaskSpec:
     return cycling_task() if scenario == "cycling" else arm_task(scenario)
 
 
+def file_config(config: PidConfig) -> dict[str, float]:
+    """``config`` as a gains file records it: ``target_lead_steps`` only when there is a lead, so that a PID without
+    one writes the file every ``fesrl-pid-v1`` reader knows (a file written before loads and saves back the same)."""
+    values = asdict(config)
+    if not config.target_lead_steps:
+        del values["target_lead_steps"]
+    return values
+
+
 def lead_target_index(task: TaskSpec, lead_steps: int) -> int:
     """The observation entry of ``task``'s target ``lead_steps`` control periods ahead (0: the target itself);
     ``ValueError`` when the observation has no such preview."""
@@ -292,7 +301,7 @@ class PidController:
             "scenario": self.scenario,
             "gains": asdict(self.gains),
             "dt_s": self.dt_s,
-            "config": asdict(self.config),
+            "config": file_config(self.config),
             "pattern_lookahead_s": self.pattern_lookahead_s,
         }
         write_atomic(path, lambda f: f.write((json.dumps(payload, indent=2) + "\n").encode()))
