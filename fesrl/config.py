@@ -125,16 +125,16 @@ def check_pid(cfg: DictConfig) -> None:
 def check_target_lead(cfg: DictConfig) -> None:
     """``controller.target_lead_s`` is 0 or whole control periods that ``scenario.env.target_preview_s`` shows (the
     PID reads the target ahead from the observation)."""
-    from fesrl.envs.tasks import preview_steps_of
+    from fesrl.envs.tasks import preview_steps_of, whole_periods
 
     lead_s, period = float(cfg.controller.target_lead_s), float(cfg.scenario.env.control_period_s)
     if not lead_s:
         return
     try:
-        lead = preview_steps_of([lead_s], period, "controller.target_lead_s")[0]
-        previews = preview_steps_of(cfg.scenario.env.target_preview_s, period)
+        lead = whole_periods(lead_s, period)
     except ValueError as error:
-        raise ConfigError(str(error)) from None
+        raise ConfigError(f"controller.target_lead_s={lead_s}: {error}") from None
+    previews = preview_steps_of(cfg.scenario.env.target_preview_s, period)  # checked before (check_physics_step)
     if lead not in previews:
         shown = list(cfg.scenario.env.target_preview_s)
         raise ConfigError(f"controller.target_lead_s={lead_s} must be one of scenario.env.target_preview_s={shown}: "

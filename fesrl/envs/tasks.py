@@ -108,23 +108,28 @@ MAX_PREVIEW_S = 5.0
 step (activation time constant 0.26 s), so a longer one shows only changes a controller need not act on yet."""
 
 
-def preview_steps_of(preview_s: Sequence[float], control_period_s: float,
-                     name: str = "target_preview_s") -> tuple[int, ...]:  # fmt: skip
-    """Previews given in s as whole control periods; ``ValueError`` naming the setting ``name`` (shown as a list,
-    or as its one value when ``name`` is not ``target_preview_s``) and the value that is not a whole number of
+def whole_periods(seconds: float, control_period_s: float) -> int:
+    """``seconds`` as a whole number of control periods; ``ValueError`` when it is not one."""
+    count = round(float(seconds) / control_period_s)
+    if abs(count * control_period_s - float(seconds)) > 1e-9:
+        raise ValueError(f"{seconds} s is not a whole number of control periods ({control_period_s:g} s)")
+    return count
+
+
+def preview_steps_of(preview_s: Sequence[float], control_period_s: float) -> tuple[int, ...]:
+    """``target_preview_s`` as whole control periods; ``ValueError`` naming the value that is not a whole number of
     periods, not increasing, or outside (0, ``MAX_PREVIEW_S``]."""
-    shown = list(preview_s) if name == "target_preview_s" else preview_s[0]
+    shown = f"target_preview_s={list(preview_s)}"
     steps: list[int] = []
     for seconds in preview_s:
-        value = float(seconds)
-        if not 0.0 < value <= MAX_PREVIEW_S:
-            raise ValueError(f"{name}={shown}: {seconds} must be in (0, {MAX_PREVIEW_S:g}] s")
-        count = round(value / control_period_s)
-        if abs(count * control_period_s - value) > 1e-9:
-            raise ValueError(f"{name}={shown}: {seconds} s is not a whole number of control periods "
-                             f"({control_period_s:g} s)")  # fmt: skip
+        if not 0.0 < float(seconds) <= MAX_PREVIEW_S:
+            raise ValueError(f"{shown}: {seconds} must be in (0, {MAX_PREVIEW_S:g}] s")
+        try:
+            count = whole_periods(seconds, control_period_s)
+        except ValueError as error:
+            raise ValueError(f"{shown}: {error}") from None
         if steps and count <= steps[-1]:
-            raise ValueError(f"{name}={shown} must increase")
+            raise ValueError(f"{shown} must increase")
         steps.append(count)
     return tuple(steps)
 

@@ -13,7 +13,7 @@ from fesrl.control.pid import PidConfig, PidController, PidFileError, PidGains
 from fesrl.control.pid_output import output_map_for
 from fesrl.envs.fes_env import FesEnv
 from fesrl.envs.scenarios import make_env
-from fesrl.envs.tasks import preview_steps_of
+from fesrl.envs.tasks import preview_steps_of, whole_periods
 
 
 def model_scenario(cfg: DictConfig) -> str:
@@ -93,9 +93,7 @@ def envs_across_persons(cfg: DictConfig, kwargs: dict[str, Any], scenario: str) 
 def pid_config(cfg: DictConfig) -> PidConfig:
     """Fixed PID settings: the output range of the scenario's output map, ``controller.derivative_filter_s`` (null:
     the scenario's shipped filter), ``controller.target_lead_s`` in control periods."""
-    lead_s = float(cfg.controller.target_lead_s)
-    period = float(cfg.scenario.env.control_period_s)
-    lead = preview_steps_of([lead_s], period, "controller.target_lead_s")[0] if lead_s else 0
+    lead = whole_periods(float(cfg.controller.target_lead_s), float(cfg.scenario.env.control_period_s))
     settings: dict[str, Any] = {"target_lead_steps": lead}
     filter_s = cfg.controller.derivative_filter_s
     if filter_s is not None:
