@@ -40,9 +40,9 @@ from fesrl.control.finetuning import start_finetuning
 from fesrl.envs.fes_env import FesEnv
 from fesrl.envs.identification import ArmFit, identify_arm
 from fesrl.envs.scenarios import make_env, scenario_defaults
-from fesrl.envs.tasks import arm_task, preview_steps_of, with_target_preview
+from fesrl.envs.tasks import arm_task, with_target_preview
 from fesrl.logging.run_record import RunRecord, TrainingLog, read_record, write_json_atomic, write_record
-from fesrl.runner.build import env_kwargs, envs_across_persons, load_sac, model_scenario, new_sac
+from fesrl.runner.build import env_kwargs, envs_across_persons, load_sac, model_scenario, new_sac, preview_steps
 from fesrl.runner.controllers import controller_kind
 from fesrl.runner.episodes import logged_episode, run_metadata
 from fesrl.runner.evaluation import evaluate, results_table
@@ -65,7 +65,7 @@ def real_env(cfg: DictConfig, plant: Any, episode_s: float | None = None) -> Fes
     return FesEnv(
         plant,
         with_target_preview(arm_task(model, float(env_cfg.error_scale), float(env_cfg.stimulation_change_weight)),
-                            preview_steps_of(env_cfg.target_preview_s, float(env_cfg.control_period_s))),
+                            preview_steps(cfg)),
         defaults.training_targets,
         control_period_s=float(env_cfg.control_period_s),
         episode_s=float(env_cfg.episode_s if episode_s is None else episode_s),

@@ -12,8 +12,7 @@ from omegaconf import DictConfig, OmegaConf
 from fesrl.config import ConfigError, NothingToDo, check_common, drives_device
 from fesrl.envs.fes_env import check_control_period
 from fesrl.envs.scenarios import physics_timestep_s
-from fesrl.envs.tasks import preview_steps_of
-from fesrl.runner.build import check_checkpoint, model_scenario, sac_config
+from fesrl.runner.build import check_checkpoint, model_scenario, preview_steps, sac_config
 from fesrl.runner.controllers import controller_kind
 from fesrl.runner.evaluation import evaluation_trajectories
 from fesrl.runner.hardware_config import check_real, check_simulated_stimulator
@@ -85,7 +84,7 @@ def check_physics_step(cfg: DictConfig) -> None:
     period = float(cfg.scenario.env.control_period_s)
     try:
         check_control_period(period, physics_timestep_s(model_scenario(cfg)))
-        preview_steps_of(cfg.scenario.env.target_preview_s, period)
+        preview_steps(cfg)
     except ValueError as error:
         raise ConfigError(f"scenario.env.{error}") from None
 
