@@ -45,6 +45,7 @@ class SACGRUAgent:
         self.config = config = config or SACGRUConfig()
         self.obs_dim = len(task.obs_names)
         self.scaler = ObservationScaler(task)
+        self._preview_indices = list(task.preview_indices)  # read at every act()
         np_seed, torch_seed, init_seed = np.random.SeedSequence(config.seed).generate_state(3)
         self.rng = np.random.default_rng(int(np_seed))
         self.torch_rng = torch.Generator().manual_seed(int(torch_seed))
@@ -131,7 +132,7 @@ class SACGRUAgent:
             rep = torch.cat([rep, torch.from_numpy(self._last_delivered.astype(np.float32))])
         tracked = obs[self.task.tracked_index : self.task.tracked_index + 1]
         target = obs[self.task.target_index : self.task.target_index + 1]
-        previews = obs[None, list(self.task.preview_indices)]
+        previews = obs[None, self._preview_indices]
         goal = torch.from_numpy(goal_features(self.scaler, tracked, target, self.config.error_input, previews)[0])
         return torch.cat([rep, goal])[None], features
 

@@ -123,6 +123,7 @@ class FesEnv(gym.Env):
         self._obs_low = np.asarray(low, dtype=np.float32)
         self._obs_high = np.asarray(high, dtype=np.float32)
         self.observation_space = gym.spaces.Box(self._obs_low, self._obs_high, dtype=np.float32)
+        self._previews = tuple(zip(task.preview_indices, task.preview_steps, strict=True))  # (entry, steps ahead)
         self.trajectory = np.array([[0.0, 0.0], [self.episode_s, 0.0]])
         self.trajectory_name = "random"
         self.time_s = 0.0
@@ -238,7 +239,7 @@ class FesEnv(gym.Env):
         obs[: len(measurement.values)] = measurement.values
         obs[self.task.target_index] = target
         last = len(self._targets) - 1  # past the trajectory's end its last target is held
-        for index, ahead in zip(self.task.preview_indices, self.task.preview_steps, strict=True):
+        for index, ahead in self._previews:
             obs[index] = self._targets[min(self._step_index + ahead, last)]
         return np.minimum(np.maximum(obs, self._obs_low), self._obs_high)
 
