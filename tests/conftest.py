@@ -5,8 +5,14 @@ from __future__ import annotations
 from collections.abc import Iterator
 
 import pytest
+from hypothesis import settings
 
 from fesrl.stim import unconfirmed
+
+settings.register_profile("shared_machine", deadline=None)
+settings.load_profile("shared_machine")
+"""No per-example time limit for property tests: the machines running them are shared and loaded, so a 200 ms
+deadline fails on load, not on behaviour (speed is measured in benchmarks, scripts/bench_*.py)."""
 
 
 @pytest.fixture(autouse=True)
