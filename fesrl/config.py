@@ -138,7 +138,7 @@ def check_target_lead(cfg: DictConfig) -> None:
     if lead not in previews:
         shown = list(cfg.scenario.env.target_preview_s)
         raise ConfigError(f"controller.target_lead_s={lead_s} must be one of scenario.env.target_preview_s={shown}: "
-                          "the PID reads the target ahead from the observation")  # fmt: skip
+                          "the PID reads the target ahead from the observation (0: no lead)")  # fmt: skip
 
 
 def check_sac(cfg: DictConfig) -> None:

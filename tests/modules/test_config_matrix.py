@@ -114,3 +114,16 @@ def test_paper_exact_is_the_papers_reward_and_de_sousas_cycling_gains(scenario: 
     else:  # the arm keeps the shipped CMA-ES-tuned gains (the paper tuned its arm PID the same way)
         shipped = composed([f"scenario={scenario}", "controller=pid"]).controller.shipped_gains
         assert (gains.kp, gains.ki, gains.kd) == (shipped.kp, shipped.ki, shipped.kd)
+
+
+@pytest.mark.parametrize("controller", ["pid", "sac_gru"])
+def test_a_session_previews_the_target_and_the_simulated_scenarios_do_not(controller: str) -> None:
+    session = composed(["scenario=real", "stimulator=sim", f"controller={controller}", "command=run"])
+    assert list(session.scenario.env.target_preview_s) == [0.3, 0.8]
+    check(session)  # the PID's lead is one of the session's previews
+    if controller == "pid":
+        assert session.controller.target_lead_s == 0.3
+    for scenario in ("vertical", "horizontal", "cycling"):  # the paper's observation
+        simulated = composed([f"scenario={scenario}", f"controller={controller}", "command=run"])
+        assert list(simulated.scenario.env.target_preview_s) == []
+        assert simulated.controller.get("target_lead_s", 0.0) == 0.0

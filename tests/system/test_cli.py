@@ -158,6 +158,9 @@ def test_cfg_job_prints_the_config(tmp_path: Path) -> None:
          "scenario.env.target_preview_s=[0.25]: 0.25 s is not a whole number of control periods (0.1 s)"),
         (["controller=pid", "controller.target_lead_s=0.3"],
          "controller.target_lead_s=0.3 must be one of scenario.env.target_preview_s=[]"),
+        (["scenario=real", "stimulator=sim", "controller=pid", "scenario.env.target_preview_s=[]"],  # session's lead
+         "controller.target_lead_s=0.3 must be one of scenario.env.target_preview_s=[]: the PID reads the target "
+         "ahead from the observation (0: no lead)"),
         (["controller=pid", "controller.target_lead_s=0.25", "scenario.env.target_preview_s=[0.3]"],
          "controller.target_lead_s=0.25: 0.25 s is not a whole number of control periods (0.1 s)"),
     ],
