@@ -29,11 +29,13 @@ pytestmark = pytest.mark.slow  # whole real-time sessions over ptys: 20-110 s ea
 FESRL = [sys.executable, "-m", "fesrl.cli"]
 EVENT = re.compile(r"^stimulation (on|off).*monotonic ([0-9.]+) s")
 TOLERANT = ["scenario.sensor.max_sample_age_s=0.3", "scenario.sensor.alignment_samples=10", "progress=false",
-            "session.go_ahead=auto"]
+            "session.go_ahead=auto", "live.port=0"]
 """The hardware default staleness limit is 0.1 s; a test machine running other jobs on 2 cores can starve the IMU
 reader thread for longer than that, which (correctly) ends the session. The stale-reading stop itself is tested in
 tests/modules/test_hardware_plant.py. ``session.go_ahead=auto``: these tests are not about the go-ahead (that is
-tests/system/test_operator_session.py, and the whole session below answers it by a scripted operator)."""
+tests/system/test_operator_session.py, and the whole session below answers it by a scripted operator).
+``live.port=0``: the live view on a free port, so a session running beside the tests (on the default 8765) adds no
+"port in use" line to the stderr these tests read."""
 SHORT_CALIBRATION = [*TOLERANT, "session.rest_s=0",
     "scenario.env.episode_s=4", "scenario.finetune.episodes=2", "scenario.finetune.episode_s=3",
     "scenario.staircase.levels=[0.2,0.35,0.3]", "scenario.staircase.hold_s=1", "scenario.staircase.rest_s=0.5",
