@@ -17,10 +17,10 @@ env:                         # the model of the person (`person`, with its two i
   stimulation_change_weight: 32.0  # reward cost on mean|a[t] - a[t-1]| (the simulated arm's default: 2): on a
                              # person's delayed, noisy angle a weight of 2 learns a limit cycle, 32 a smooth policy
                              # (docs/sim_to_real.md "The stimulation-change weight")
+                             # (episode_s: the random pre-training episodes in simulation; fesrl.config_schema)
   target_preview_s: [0.3, 0.8]  # the prescribed target 0.3 s and 0.8 s ahead in the observation (the simulated
                              # scenarios: [], the paper's observation): a session's test trajectories are known in
                              # advance (docs/sim_to_real.md "The target preview")
-                             # (episode_s: the random pre-training episodes in simulation; fesrl.config_schema)
 loop_period_s: 0.02          # 50 Hz hardware loop on the monotonic clock: each tick re-sends the held intensity,
                              # checks the angle's age and the operator's stop
 sensor:
